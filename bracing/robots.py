@@ -1,0 +1,77 @@
+"""Where robot descriptions come from: ``robots/`` of this project, a URDF path, or an arm of
+``example-robot-data`` (``erd:ur5``, ``erd:panda`` or just ``ur5``)."""
+
+from __future__ import annotations
+
+import importlib.metadata as md
+from dataclasses import dataclass
+from pathlib import Path
+
+from bracing.errors import InvalidURDF
+
+#: the project's own robots folder (next to the package in a checkout)
+ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
+
+#: example-robot-data arms that scenarios may name, relative to ``.../share/example-robot-data/robots``
+ERD_ARMS = {
+    "ur5": "ur_description/urdf/ur5_robot.urdf",
+    "ur3": "ur_description/urdf/ur3_robot.urdf",
+    "ur10": "ur_description/urdf/ur10_robot.urdf",
+    "panda": "panda_description/urdf/panda.urdf",
+    "kinova": "kinova_description/robots/kinova.urdf",
+    "iiwa": "iiwa_description/urdf/iiwa.urdf",
+}
+
+
+@dataclass(frozen=True)
+class RobotSource:
+    """A resolved robot description.
+
+    Attributes:
+        name: what the scenario called it.
+        urdf_path: the URDF file.
+        package_dirs: folders that ``package://`` mesh URIs are resolved against.
+    """
+
+    name: str
+    urdf_path: Path
+    package_dirs: tuple[Path, ...] = ()
+
+
+def erd_share() -> Path:
+    """``<site-packages>/cmeel.prefix/share`` of example-robot-data (the ``package://`` root)."""
+    share = Path(str(md.distribution("example-robot-data").locate_file("cmeel.prefix/share")))
+    if not (share / "example-robot-data" / "robots").is_dir():
+        raise InvalidURDF(f"robot: example-robot-data is installed but has no robots folder at {share}")
+    return share
+
+
+def local_robot_names() -> list[str]:
+    """Names of the URDFs shipped in ``robots/`` (without ``.urdf``)."""
+    return sorted(p.stem for p in ROBOTS_DIR.glob("*.urdf"))
+
+
+def resolve_robot(spec: str) -> RobotSource:
+    """Turn a scenario's ``robot`` field into a file.
+
+    Args:
+        spec: a name in ``robots/`` (``planar4r``), a path to a ``.urdf`` file, ``erd:NAME`` or a
+            bare example-robot-data arm name (``ur5``, ``panda``).
+    """
+    local = ROBOTS_DIR / f"{spec}.urdf"
+    if local.is_file():
+        return RobotSource(spec, local, (ROBOTS_DIR,))
+    name = spec[4:] if spec.startswith("erd:") else spec
+    if name in ERD_ARMS:
+        share = erd_share()
+        path = share / "example-robot-data" / "robots" / ERD_ARMS[name]
+        if not path.is_file():
+            raise InvalidURDF(f"robot: example-robot-data has no file {ERD_ARMS[name]} for '{name}'")
+        return RobotSource(name, path, (share,))
+    path = Path(spec).expanduser()
+    if path.suffix.lower() == ".urdf" or path.exists():
+        if not path.is_file():
+            raise InvalidURDF(f"robot: URDF file '{spec}' does not exist")
+        return RobotSource(spec, path.resolve(), (path.resolve().parent,))
+    allowed = ", ".join(local_robot_names() + [f"erd:{k}" for k in ERD_ARMS])
+    raise InvalidURDF(f"robot: unknown robot '{spec}'; allowed: {allowed}, or a path to a .urdf file")
