@@ -1,0 +1,220 @@
+"""Brace points on plane surfaces: the constraint of Eq. 2-13 and the algebraic force relation
+A f_n = a - B tau of Eq. 1 and 15-19.
+
+Brace point i sits at r_i(q) (Eq. 3) on the plane C_i(r) = n_i · r - d_i = 0 (Eq. 2). Then
+dC_i/dr = n_i, dC_i/dq = n_i^T J_i (J_i the linear world Jacobian of Eq. 4), j_ci = J_i^T n_i / |n_i|
+(Eq. 5) and the drift of Eq. 12 is qd^T [d/dq (dC_i/dq)] qd = n_i · (dJ_i/dt qd), the classical
+acceleration of the point at zero joint acceleration. The sliding direction of Eq. 6,
+rdot_i / |rdot_i|, is regularised near zero sliding speed as rdot_t / sqrt(|rdot_t|^2 + w^2) with
+rdot_t the velocity in the surface plane and w the regularisation width [m/s].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from bracing.errors import InvalidParameter
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True)
+class PlaneSurface:
+    """The plane n · r = d on which a brace point must stay.
+
+    Attributes:
+        normal: n (3,), pointing out of the surface towards the robot [-]; any length > 0
+            (P of Eq. 15 holds 1/|n|).
+        offset_m: d [m].
+    """
+
+    normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    offset_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        n = np.asarray(self.normal, dtype=float)
+        if n.shape != (3,) or not np.all(np.isfinite(n)):
+            raise InvalidParameter(f"normal: need 3 finite numbers, got {self.normal}")
+        if np.linalg.norm(n) < 1e-12:
+            raise InvalidParameter(f"normal: surface normal has zero length: {list(self.normal)}")
+        if not np.isfinite(self.offset_m):
+            raise InvalidParameter(f"surface_offset_m: must be finite, got {self.offset_m}")
+
+    @property
+    def n(self) -> np.ndarray:
+        return np.asarray(self.normal, dtype=float)
+
+    @property
+    def unit_normal(self) -> np.ndarray:
+        n = self.n
+        return n / np.linalg.norm(n)
+
+    def residual(self, r: np.ndarray) -> float:
+        """C_i(r) = n · r - d [m · |n|] of Eq. 2."""
+        return float(self.n @ r - self.offset_m)
+
+
+class ConstraintTerms(NamedTuple):
+    """Everything Eq. 2-13 give at one state, for p brace points and n joints.
+
+    Attributes:
+        r: brace point positions (p, 3) [m].
+        J: their linear world Jacobians (p, 3, n) [m/rad] (Eq. 4).
+        rdot: brace point velocities (p, 3) [m/s].
+        C: constraint values (p,) of Eq. 2 [m · |n|].
+        Cdot: their rates (p,) [m/s · |n|].
+        Cq: dC/dq^T (p, n) [m/rad · |n|].
+        Jc_T: J_c^T of Eq. 5, 7 (n, p) [m/rad].
+        Jt_T: J_t^T of Eq. 6, 8 with the regularised sliding direction (n, p) [m/rad].
+        drift: qd^T [d/dq (dC/dq^T)] qd of Eq. 12 (p,) [m/s^2 · |n|].
+        slip: sliding speed |rdot_t| (p,) [m/s].
+        slip_dir: regularised sliding direction (p, 3) [-], magnitude < 1.
+        P: diag entries 1/|dC_i/dr| (p,) of Eq. 15 [1/|n|].
+        K: sliding friction coefficients (p,) of Eq. 13 [-].
+    """
+
+    r: np.ndarray
+    J: np.ndarray
+    rdot: np.ndarray
+    C: np.ndarray
+    Cdot: np.ndarray
+    Cq: np.ndarray
+    Jc_T: np.ndarray
+    Jt_T: np.ndarray
+    drift: np.ndarray
+    slip: np.ndarray
+    slip_dir: np.ndarray
+    P: np.ndarray
+    K: np.ndarray
+
+    @property
+    def contact_map(self) -> np.ndarray:
+        """J_c^T - J_t^T K (n, p) [m/rad]: generalised force per newton of f_n (Eq. 14, 20)."""
+        return self.Jc_T - self.Jt_T * self.K
+
+
+class BraceConstraint:
+    """p brace points, each on its plane, with sliding friction (Eq. 2-13).
+
+    Args:
+        frame_ids: Pinocchio frame ids of the brace points (p,).
+        surfaces: one plane per brace point.
+        friction: sliding friction coefficient K_i per point (Eq. 13), 0 <= K_i < 1.
+        slip_width_mps: regularisation width w [m/s] of the sliding direction, > 0.
+    """
+
+    def __init__(
+        self,
+        frame_ids: list[int],
+        surfaces: list[PlaneSurface],
+        friction: list[float],
+        slip_width_mps: float = 0.005,
+    ) -> None:
+        if not (len(frame_ids) == len(surfaces) == len(friction)):
+            raise InvalidParameter("braces: need one surface and one friction value per point")
+        for k, K in enumerate(friction):
+            if not (np.isfinite(K) and 0.0 <= K < 1.0):
+                raise InvalidParameter(f"braces[{k}].friction_K: must be in [0, 1), got {K}")
+        if not (np.isfinite(slip_width_mps) and slip_width_mps > 0):
+            raise InvalidParameter(
+                f"numerics.slip_width_mps: must be > 0 m/s, got {slip_width_mps}")
+        self.frame_ids = list(frame_ids)
+        self.surfaces = list(surfaces)
+        self.K = np.asarray(friction, dtype=float)
+        self.width2 = float(slip_width_mps) ** 2
+        self.normals = np.array([s.n for s in surfaces]).reshape(-1, 3)  # (p, 3)
+        self.unit_normals = np.array([s.unit_normal for s in surfaces]).reshape(-1, 3)
+        self.offsets = np.array([s.offset_m for s in surfaces], dtype=float)
+        self.P = 1.0 / np.linalg.norm(self.normals, axis=1) if surfaces else np.zeros(0)
+        self._normal_rows = self.normals[:, None, :]          # (p, 1, 3)
+        self._unit_rows = self.unit_normals[:, None, :]
+
+    @property
+    def p(self) -> int:
+        return len(self.frame_ids)
+
+    def subset(self, indices: list[int]) -> BraceConstraint:
+        """The constraint of the brace points ``indices`` only (the ones in contact)."""
+        return BraceConstraint([self.frame_ids[k] for k in indices],
+                               [self.surfaces[k] for k in indices],
+                               [float(self.K[k]) for k in indices],
+                               float(np.sqrt(self.width2)))
+
+    def terms(self, model: pin.Model, data: pin.Data, dq: np.ndarray) -> ConstraintTerms:
+        """Evaluate Eq. 2-13 from Pinocchio data.
+
+        The caller must have run ``computeAllTerms(q, dq)`` on ``data``: it leaves the joint
+        Jacobians and the velocities and zero-joint-acceleration accelerations that give the
+        classical drift (checked against ``forwardKinematics(q, dq, 0)`` in the tests).
+        """
+        p = len(self.frame_ids)
+        r = np.empty((p, 3))
+        Js = np.empty((p, 3, dq.shape[0]))
+        drift_vec = np.empty((p, 3))
+        for k, fid in enumerate(self.frame_ids):
+            r[k] = pin.updateFramePlacement(model, data, fid).translation  # copied into r
+            Js[k] = pin.getFrameJacobian(model, data, fid, LWA)[:3]           # (3, n), Eq. 4
+            drift_vec[k] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear
+        rdot = Js @ dq                                                        # (p, 3)
+        nrow = self._normal_rows                                              # (p, 1, 3)
+        Cq = (nrow @ Js)[:, 0, :]                                             # dC/dq^T (p, n)
+        vt = rdot - (self._unit_rows @ rdot[:, :, None])[:, :, 0] * self.unit_normals
+        s2 = (vt[:, None, :] @ vt[:, :, None])[:, 0, 0]
+        slip_dir = vt / np.sqrt(s2 + self.width2)[:, None]                   # Eq. 6, regularised
+        Jt_T = (slip_dir[:, None, :] @ Js)[:, 0, :].T                         # Eq. 8, (n, p)
+        C = (nrow @ r[:, :, None])[:, 0, 0] - self.offsets                    # Eq. 2
+        Cdot = (nrow @ rdot[:, :, None])[:, 0, 0]
+        drift = (nrow @ drift_vec[:, :, None])[:, 0, 0]                       # Eq. 12
+        return ConstraintTerms(r=r, J=Js, rdot=rdot, C=C, Cdot=Cdot, Cq=Cq, Jc_T=Cq.T * self.P,
+                               Jt_T=Jt_T, drift=drift, slip=np.sqrt(s2), slip_dir=slip_dir,
+                               P=self.P, K=self.K)                               # Jc: Eq. 5, 7
+
+
+class ForceRelation(NamedTuple):
+    """The algebraic relation A f_n = a - B tau of Eq. 1 (Eq. 15-19).
+
+    Attributes:
+        B: (dC/dq^T) M^{-1} (p, n) of Eq. 16 [m/(rad·kg·m^2)].
+        a: B (D dq + h + g) - drift of Eq. 17 (p,) [m/s^2] (drift includes stabilisation).
+        A: M_c P - B J_t^T K of Eq. 19 (p, p) [m/(kg·m^2) per N·m... i.e. 1/kg].
+        Mc: (dC/dq^T) M^{-1} (dC/dq^T)^T (p, p) of Eq. 15.
+    """
+
+    B: np.ndarray
+    a: np.ndarray
+    A: np.ndarray
+    Mc: np.ndarray
+
+    def force(self, tau: np.ndarray) -> np.ndarray:
+        """f_n [N] from Eq. 1 for joint torques tau [N·m]."""
+        rhs = self.a - self.B @ tau
+        if self.A.shape == (1, 1):
+            return rhs / self.A[0, 0]
+        return np.linalg.solve(self.A, rhs)
+
+
+def force_relation(
+    terms: ConstraintTerms,
+    Minv: np.ndarray,
+    bias: np.ndarray,
+    stabilisation: np.ndarray | None = None,
+) -> ForceRelation:
+    """A, a, B and M_c of Eq. 15-19.
+
+    Args:
+        terms: the constraint terms at this state.
+        Minv: inverse of the joint-space inertia (n, n) [1/(kg·m^2)]; M + J_m with motors (Eq. 20).
+        bias: D dq + h + g (n,) [N·m]; (D + D_m) dq + h + g with motors.
+        stabilisation: extra constraint-acceleration term (p,) [m/s^2] added to the drift
+            (Baumgarte: 2 alpha Cdot + beta^2 C), ``None`` for the exact Eq. 12.
+    """
+    B = terms.Cq @ Minv                                        # Eq. 16, (p, n)
+    Mc = B @ terms.Cq.T                                        # (p, p)
+    A = Mc * terms.P[None, :] - B @ (terms.Jt_T * terms.K)     # Eq. 19
+    drift = terms.drift if stabilisation is None else terms.drift + stabilisation
+    a = B @ bias - drift                                       # Eq. 17
+    return ForceRelation(B=B, a=a, A=A, Mc=Mc)

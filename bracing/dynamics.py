@@ -1,0 +1,152 @@
+"""The coupled constrained dynamics of robot and DC motors, Eq. 20-22 of the paper.
+
+State x = (q, dq, i). With tau_m = K_m i, the mechanical rows of Eq. 22 read
+
+    (M + J_m) ddq - (J_c^T - J_t^T K) f_n = tau_m - h - g - (D + D_m) dq      (Eq. 20)
+    (dC/dq^T) ddq                          = -drift - (2 alpha Cdot + beta^2 C)  (Eq. 12 + Baumgarte)
+
+and the electrical rows L di/dt = v - R i - K_m dq (Eq. 21). The saddle-point system is solved by
+its Schur complement, which is exactly Eq. 1: f_n = A^{-1} (a - B tau_m), then
+ddq = (M + J_m)^{-1} (tau_m - bias + (J_c^T - J_t^T K) f_n). The Baumgarte term keeps the brace on
+its surface; the exact Eq. 12 is alpha = beta = 0.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import pinocchio as pin
+
+from bracing.constraint import BraceConstraint, ConstraintTerms, ForceRelation, force_relation
+from bracing.errors import InvalidParameter
+from bracing.model import LWA, RobotModel
+from bracing.motor import DriveParameters
+
+
+class PainleveStop(Exception):
+    """Friction made A of Eq. 19 vanish or change sign: the brace force would grow without bound."""
+
+
+class StateTerms(NamedTuple):
+    """Model terms at one state (q, dq), shared by the controller and the dynamics.
+
+    Attributes:
+        Mbar: M + J_m (n, n) [kg·m^2].
+        Minv: its inverse (n, n).
+        nle: h + g (n,) [N·m].
+        bias: (D + D_m) dq + h + g (n,) [N·m].
+        hand: hand position (3,) [m].
+        hand_vel: hand velocity (3,) [m/s].
+        J_hand: hand linear Jacobian (3, n) [m/rad].
+        brace: constraint terms (None for a free arm).
+        relation: A, a, B of Eq. 15-19 (None for a free arm).
+    """
+
+    Mbar: np.ndarray
+    Minv: np.ndarray
+    nle: np.ndarray
+    bias: np.ndarray
+    hand: np.ndarray
+    hand_vel: np.ndarray
+    J_hand: np.ndarray
+    brace: ConstraintTerms | None
+    relation: ForceRelation | None
+
+
+class CoupledDynamics:
+    """Eq. 20-22 for a robot, its drives and (optionally) its brace constraint.
+
+    Args:
+        robot: the robot model (its ``armature`` is set to J_m here).
+        drive: per-joint motor parameters.
+        constraint: the brace points, or ``None`` for the free arm.
+        baumgarte_alpha: velocity gain alpha [1/s] of the constraint stabilisation, >= 0.
+        baumgarte_beta: position gain beta [1/s], >= 0.
+        painleve_ratio: the run stops when the smallest eigenvalue of A falls below this
+            fraction of that of M_c P (A -> 0 is the Painlevé case), in (0, 1).
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        drive: DriveParameters,
+        constraint: BraceConstraint | None = None,
+        baumgarte_alpha: float = 20.0,
+        baumgarte_beta: float = 20.0,
+        painleve_ratio: float = 1e-3,
+    ) -> None:
+        if drive.n != robot.n:
+            raise InvalidParameter(f"motor: {drive.n} joints given, robot has {robot.n}")
+        for name, val in (("baumgarte_alpha", baumgarte_alpha), ("baumgarte_beta", baumgarte_beta)):
+            if not (np.isfinite(val) and val >= 0):
+                raise InvalidParameter(f"numerics.{name}: must be >= 0 1/s, got {val}")
+        if not 0 < painleve_ratio < 1:
+            raise InvalidParameter(f"numerics.painleve_ratio: must be in (0, 1), got {painleve_ratio}")
+        self.robot = robot
+        self.model = robot.model
+        self.data = robot.model.createData()
+        self.drive = drive
+        self.constraint = constraint if constraint is not None and constraint.p > 0 else None
+        self.alpha = float(baumgarte_alpha)
+        self.beta2 = float(baumgarte_beta) ** 2
+        self.painleve_ratio = float(painleve_ratio)
+        self.model.armature = drive.Jm.copy()  # crba and aba then give M + J_m (Eq. 20)
+        self._zero = np.zeros(robot.n)
+
+    @property
+    def braced(self) -> bool:
+        return self.constraint is not None
+
+    def terms(self, q: np.ndarray, dq: np.ndarray, braced: bool | None = None) -> StateTerms:
+        """Evaluate every model term at (q [rad], dq [rad/s])."""
+        model, data = self.model, self.data
+        # M + J_m, h + g, joint Jacobians, velocities and the zero-ddq accelerations (drift)
+        pin.computeAllTerms(model, data, q, dq)
+        Mbar = data.M.copy()   # data.M / data.nle / translations are views into Data
+        nle = data.nle.copy()
+        Minv = pin.computeMinverse(model, data, q)
+        bias = nle + self.drive.D_total * dq
+        hid = self.robot.hand_fid
+        hand = pin.updateFramePlacement(model, data, hid).translation.copy()
+        J_hand = pin.getFrameJacobian(model, data, hid, LWA)[:3]
+        brace = relation = None
+        use_brace = self.braced if braced is None else (braced and self.braced)
+        if use_brace:
+            assert self.constraint is not None
+            brace = self.constraint.terms(model, data, dq)
+            stab = self.alpha * 2.0 * brace.Cdot + self.beta2 * brace.C
+            relation = force_relation(brace, Minv, bias, stab)
+        return StateTerms(Mbar=Mbar, Minv=Minv, nle=nle, bias=bias, hand=hand,
+                          hand_vel=J_hand @ dq, J_hand=J_hand, brace=brace, relation=relation)
+
+    def check_painleve(self, st: StateTerms) -> None:
+        """Raise :class:`PainleveStop` when friction drives A (Eq. 19) to zero or below."""
+        assert st.relation is not None and st.brace is not None
+        A = st.relation.A
+        ref = st.relation.Mc * st.brace.P[None, :]
+        if A.shape == (1, 1):
+            a_min, r_min = float(A[0, 0]), float(ref[0, 0])
+        else:
+            a_min = float(np.linalg.eigvals(A).real.min())
+            r_min = float(np.linalg.eigvalsh(0.5 * (ref + ref.T)).min())
+        if not a_min > self.painleve_ratio * r_min:
+            raise PainleveStop(
+                f"Painlevé: A of Eq. 19 fell to {a_min:.3g} (M_c P = {r_min:.3g}); friction "
+                "would make the brace force grow without bound")
+
+    def accelerations(self, st: StateTerms, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """ddq [rad/s^2] and f_n [N] for joint torques tau [N·m] (the mechanical rows of Eq. 22)."""
+        if st.relation is None or st.brace is None:
+            return st.Minv @ (tau - st.bias), np.zeros(0)
+        self.check_painleve(st)
+        fn = st.relation.force(tau)                               # Eq. 1
+        ddq = st.Minv @ (tau - st.bias + st.brace.contact_map @ fn)   # Eq. 20
+        return ddq, fn
+
+    def rates(
+        self, st: StateTerms, dq: np.ndarray, i: np.ndarray, v: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ddq [rad/s^2], f_n [N], di/dt [A/s]) of Eq. 22 for voltages v [V]."""
+        ddq, fn = self.accelerations(st, self.drive.torque(i))
+        return ddq, fn, self.drive.current_rate(v, i, dq)

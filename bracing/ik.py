@@ -1,0 +1,163 @@
+"""Initial pose from the initial brace points and hand position (inverse kinematics within joint
+limits).
+
+Many configurations reach the same points on a redundant arm. For arms that move in a plane the
+pose is chosen by a branch rule per segment of the chain between consecutive targets (base ->
+brace 1 -> ... -> hand): every joint inside a segment lies on the ``up`` side of the segment's
+chord (counter-clockwise of it in the y-z plane) or on the ``down`` side. For the paper's arm,
+``up`` puts link 1 above the floor and joint 4 above the line from the elbow to the hand. Spatial
+arms take the solution nearest the seed configuration.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from scipy.optimize import least_squares
+
+from bracing.errors import UnreachableError
+from bracing.model import LWA, RobotModel
+
+
+@dataclass(frozen=True)
+class IKTarget:
+    """A point of the robot (frame id) that must sit at a world position.
+
+    Attributes:
+        name: field that asked for it (for messages), e.g. ``hand.initial_m``.
+        fid: frame id.
+        position: world position (3,) [m].
+    """
+
+    name: str
+    fid: int
+    position: np.ndarray
+
+
+def _chain_joints(model: pin.Model, fid: int) -> list[int]:
+    """Joint ids from the root to the frame's parent joint."""
+    j = model.frames[fid].parentJoint
+    chain = []
+    while j > 0:
+        chain.append(j)
+        j = model.parents[j]
+    return chain[::-1]
+
+
+def _cross2(a: np.ndarray, b: np.ndarray) -> float:
+    return float(a[1] * b[2] - a[2] * b[1])
+
+
+def _solve_from(robot: RobotModel, targets: Sequence[IKTarget], rows: np.ndarray, q0: np.ndarray,
+                lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, float]:
+    model, data = robot.model, robot.model.createData()
+
+    def residual(q: np.ndarray) -> np.ndarray:
+        pin.framesForwardKinematics(model, data, q)
+        return np.concatenate([(data.oMf[t.fid].translation - t.position)[rows] for t in targets])
+
+    def jac(q: np.ndarray) -> np.ndarray:
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        return np.vstack([pin.getFrameJacobian(model, data, t.fid, LWA)[:3][rows]
+                          for t in targets])
+
+    sol = least_squares(residual, np.clip(q0, lo, hi), jac=jac, bounds=(lo, hi), xtol=1e-15,
+                        ftol=1e-15, gtol=1e-15, max_nfev=200)
+    return sol.x, float(np.abs(sol.fun).max())
+
+
+def _reach_check(robot: RobotModel, targets: Sequence[IKTarget]) -> None:
+    """Necessary condition: each target is within the summed link lengths of its segment."""
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    prev_point = data.oMi[1].translation.copy()   # the first joint: a fixed point in space
+    prev_pos = prev_point.copy()
+    prev_joint = 1
+    for t in sorted(targets, key=lambda t: len(_chain_joints(model, t.fid))):
+        chain = _chain_joints(model, t.fid)
+        pts = [prev_point] + [data.oMi[j].translation for j in chain if j > prev_joint]
+        pts.append(data.oMf[t.fid].translation)
+        reach = float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:], strict=True)))
+        dist = float(np.linalg.norm(t.position - prev_pos))
+        if dist > reach + 1e-9:
+            raise UnreachableError(
+                f"{t.name}: {np.round(t.position, 4).tolist()} is out of reach: {dist:.3f} m from "
+                f"the previous point, the links between reach {reach:.3f} m")
+        prev_point, prev_pos, prev_joint = data.oMf[t.fid].translation.copy(), t.position, chain[-1]
+
+
+def _branch_ok(robot: RobotModel, targets: Sequence[IKTarget], q: np.ndarray, side: str) -> bool:
+    model, data = robot.model, robot.model.createData()
+    pin.framesForwardKinematics(model, data, q)
+    start = data.oMi[1].translation.copy()
+    done = 1
+    sign = 1.0 if side == "up" else -1.0
+    for t in sorted(targets, key=lambda t: len(_chain_joints(model, t.fid))):
+        chain = _chain_joints(model, t.fid)
+        end = data.oMf[t.fid].translation
+        chord = end - start
+        for j in chain:
+            if j <= done:
+                continue
+            mid = data.oMi[j].translation - start
+            if float(np.linalg.norm(mid)) < 1e-9:   # the joint at the segment's start
+                continue
+            if sign * _cross2(chord, mid) <= 1e-9:
+                return False
+        start, done = end.copy(), chain[-1]
+    return True
+
+
+def solve_initial_pose(
+    robot: RobotModel,
+    targets: Sequence[IKTarget],
+    planar_rows: Sequence[int] | None,
+    branch: str = "up",
+    seed: np.ndarray | None = None,
+    tries: int = 64,
+    tol: float = 1e-9,
+) -> np.ndarray:
+    """Joint angles q [rad] placing every target, within the joint limits.
+
+    Args:
+        robot: the robot.
+        targets: the points to place (brace points and hand).
+        planar_rows: world rows of the motion plane for a planar arm (e.g. (1, 2)), else None.
+        branch: ``up`` or ``down`` (planar arms, see the module docstring).
+        seed: start configuration for spatial arms (the neutral one when None).
+        tries: number of deterministic random restarts.
+        tol: accepted position error [m].
+    """
+    model = robot.model
+    rows = np.array(planar_rows if planar_rows is not None else (0, 1, 2))
+    _reach_check(robot, targets)
+    lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
+    hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
+    lo, hi = np.minimum(lo, hi - 1e-9), np.maximum(hi, lo + 1e-9)
+    rng = np.random.default_rng(12345)
+    q_seed = pin.neutral(model) if seed is None else np.asarray(seed, dtype=float)
+    best: tuple[float, np.ndarray] | None = None
+    worst_err = np.inf
+    for k in range(tries):
+        q0 = q_seed if k == 0 else rng.uniform(lo, hi)
+        q, err = _solve_from(robot, targets, rows, q0, lo, hi)
+        worst_err = min(worst_err, err)
+        if err > tol:
+            continue
+        if planar_rows is not None:
+            if _branch_ok(robot, targets, q, branch):
+                return q
+            continue
+        dist = float(np.linalg.norm(q - q_seed))
+        if best is None or dist < best[0]:
+            best = (dist, q)
+    if best is not None:
+        return best[1]
+    names = ", ".join(t.name for t in targets)
+    why = (f"no pose on the '{branch}' branch" if worst_err <= tol
+           else f"the closest pose misses by {worst_err:.3g} m")
+    raise UnreachableError(f"{names}: cannot be reached together within the joint limits ({why})")

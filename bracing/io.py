@@ -1,0 +1,94 @@
+"""Output folders of a run: ``timeseries.csv``, ``summary.json`` and ``scenario.json``.
+
+A folder is written whole or not at all: everything goes into a temporary sibling folder that is
+renamed into place at the end, so a failure leaves no half-written output behind.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bracing.errors import BracingError
+from bracing.simulate import SimulationResult
+
+
+def timeseries_columns(result: SimulationResult) -> tuple[list[str], np.ndarray]:
+    """Column names and the (N, ncol) table of ``timeseries.csv`` (SI units)."""
+    n, p = result.n, result.p
+    names = ["t"] + [f"q{j}" for j in range(1, n + 1)] + [f"dq{j}" for j in range(1, n + 1)]
+    names += [f"i{j}" for j in range(1, n + 1)] + [f"v{j}" for j in range(1, n + 1)]
+    names += [f"fn{k}" for k in range(1, p + 1)]
+    cols = [result.t[:, None], result.q, result.dq, result.i, result.v, result.fn]
+    names += ["hand_y", "hand_z", "hand_y_d", "hand_z_d"]
+    cols += [result.hand[:, 1:3], result.hand_d[:, 1:3]]
+    nb = result.brace.shape[1]
+    if nb:
+        names += ["elbow_y", "elbow_z"]
+        cols.append(result.brace[:, 0, 1:3])
+    names += ["hand_x", "hand_x_d"]
+    cols += [result.hand[:, :1], result.hand_d[:, :1]]
+    for k in range(nb):
+        names += [f"brace{k + 1}_x", f"brace{k + 1}_y", f"brace{k + 1}_z", f"C{k + 1}"]
+        cols += [result.brace[:, k, :], result.constraint[:, k:k + 1]]
+    names += [f"E{j}" for j in range(1, n + 1)] + ["E"]
+    cols += [result.energy_in, result.energy_in.sum(axis=1, keepdims=True)]
+    return names, np.hstack(cols)
+
+
+@contextlib.contextmanager
+def atomic_dir(out_dir: Path) -> Iterator[Path]:
+    """Yield a temporary folder that replaces ``out_dir`` only if the block succeeds."""
+    out_dir = Path(out_dir)
+    parent = out_dir.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise BracingError(f"--out: '{out_dir}' exists and is not a folder")
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    old = None
+    if out_dir.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old.", dir=parent))
+        os.replace(out_dir, old / "x")
+    os.replace(tmp, out_dir)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def write_run(result: SimulationResult, out_dir: str | Path, summary: dict[str, Any] | None = None
+              ) -> Path:
+    """Write ``timeseries.csv``, ``summary.json`` and ``scenario.json`` into ``out_dir``."""
+    out = Path(out_dir)
+    summary = result.summary() if summary is None else summary
+    names, table = timeseries_columns(result)
+    with atomic_dir(out) as tmp:
+        np.savetxt(tmp / "timeseries.csv", table, delimiter=",", header=",".join(names),
+                   comments="", fmt="%.10g")
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (tmp / "scenario.json").write_text(json.dumps(result.scenario.to_dict(), indent=2) + "\n")
+    return out
+
+
+def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
+    """``timeseries.csv`` as a dict of columns."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / "timeseries.csv"
+    if not path.is_file():
+        raise BracingError(f"run folder: no file {path}")
+    with path.open() as fh:
+        header = fh.readline().strip().split(",")
+    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+    return {name: data[:, k] for k, name in enumerate(header)}

@@ -1,0 +1,260 @@
+"""The robot: a Pinocchio model loaded from a URDF, with its hand frame, brace points and payload
+(Sec. 2.1 and 4.1 of the paper).
+
+Pinocchio supplies M(q), h(q, dq) + g(q), frame Jacobians and the classical drift terms; the motor
+inertia J_m of Eq. 20 is carried as the model's ``armature`` so that ``crba`` returns M + J_m.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from bracing.errors import InvalidFrame, InvalidParameter, InvalidURDF, SingularBrace
+from bracing.robots import RobotSource, resolve_robot
+
+LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+
+
+@dataclass(frozen=True)
+class BracePointSpec:
+    """Where a brace point sits on the robot.
+
+    Either an existing frame (``frame``), or a point on a link given by the link name and an
+    offset [m] in that link's frame (``link`` and ``point_m``).
+    """
+
+    frame: str | None = None
+    link: str | None = None
+    point_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    @property
+    def label(self) -> str:
+        return self.frame if self.frame is not None else f"{self.link}+{list(self.point_m)}"
+
+
+def _frame_names(model: pin.Model) -> list[str]:
+    seen: list[str] = []
+    for f in model.frames:
+        if f.name not in seen and f.name != "universe":
+            seen.append(f.name)
+    return seen
+
+
+def check_urdf_inertias(xml: str, allow_zero: Sequence[str] = ()) -> None:
+    """Reject physically impossible bodies that urdfdom and Pinocchio accept (pitfall 11).
+
+    Every ``<inertial>`` must have a mass > 0 kg (``allow_zero`` links may have mass 0) and a
+    positive semi-definite inertia tensor [kg·m^2] that satisfies the triangle inequality.
+    """
+    import yourdfpy  # read with the URDF object model: links, masses, tensors
+
+    try:
+        urdf = yourdfpy.URDF.load(io.StringIO(xml), load_meshes=False, build_scene_graph=False,
+                                  build_collision_scene_graph=False, load_collision_meshes=False)
+    except Exception as exc:  # yourdfpy raises many types on bad XML
+        raise InvalidURDF(f"robot: URDF does not parse: {str(exc).splitlines()[0]}") from None
+    for name, link in urdf.link_map.items():
+        inertial = link.inertial
+        if inertial is None:
+            continue
+        mass = float(inertial.mass) if inertial.mass is not None else 0.0
+        if not np.isfinite(mass):
+            raise InvalidURDF(f"robot: link '{name}' has a non-finite mass")
+        if mass < 0 or (mass == 0 and name not in allow_zero):
+            raise InvalidURDF(f"robot: link '{name}' has mass {mass} kg; a link mass must be > 0")
+        inertia = np.asarray(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)))
+        if not np.all(np.isfinite(inertia)):
+            raise InvalidURDF(f"robot: link '{name}' has a non-finite inertia tensor")
+        eig = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+        tol = 1e-9 * max(1.0, float(np.abs(eig).max()))
+        if eig.min() < -tol:
+            raise InvalidURDF(
+                f"robot: link '{name}' inertia tensor is not positive semi-definite "
+                f"(eigenvalues {np.round(eig, 9).tolist()} kg·m^2)")
+        if eig.max() > eig.sum() - eig.max() + tol:
+            raise InvalidURDF(f"robot: link '{name}' inertia violates the triangle inequality")
+
+
+class RobotModel:
+    """A URDF arm with a hand frame, brace points and a payload point mass.
+
+    Args:
+        source: a :class:`RobotSource` or a robot spec (see :func:`bracing.robots.resolve_robot`).
+        hand_frame: name of the hand frame (the task point of Eq. 24, r_4 in the paper).
+        braces: the brace points (p of them, p >= 0), r_i of Eq. 3.
+        payload_frame: frame at which the payload point mass sits; ``None`` uses the hand frame.
+        locked_joints: joint names to lock at their neutral value (e.g. gripper fingers).
+        load_visuals: also load the visual geometry (for the replay).
+    """
+
+    def __init__(
+        self,
+        source: RobotSource | str,
+        hand_frame: str,
+        braces: Sequence[BracePointSpec] = (),
+        payload_frame: str | None = None,
+        locked_joints: Sequence[str] = (),
+        load_visuals: bool = False,
+    ) -> None:
+        src = resolve_robot(source) if isinstance(source, str) else source
+        self.source = src
+        try:
+            xml = src.urdf_path.read_text()
+        except OSError as exc:
+            raise InvalidURDF(f"robot: cannot read {src.urdf_path}: {exc.strerror}") from None
+        try:
+            model = pin.buildModelFromXML(xml)
+        except (ValueError, RuntimeError) as exc:
+            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise InvalidURDF(f"robot: URDF '{src.name}' does not parse: {msg}") from None
+        pl_link = payload_frame or ""
+        check_urdf_inertias(xml, allow_zero=(pl_link,))
+        self.visual_model: pin.GeometryModel | None = None
+        if locked_joints:
+            ids = []
+            for jn in locked_joints:
+                if not model.existJointName(jn):
+                    names = [n for n in model.names[1:]]
+                    raise InvalidFrame(f"locked_joints: no joint '{jn}'; joints are {names}")
+                ids.append(model.getJointId(jn))
+            q_lock = pin.neutral(model)
+            if load_visuals:
+                vis = pin.buildGeomFromUrdf(model, str(src.urdf_path), pin.GeometryType.VISUAL,
+                                            package_dirs=[str(p) for p in src.package_dirs])
+                model, self.visual_model = pin.buildReducedModel(model, vis, ids, q_lock)
+            else:
+                model = pin.buildReducedModel(model, ids, q_lock)
+        elif load_visuals:
+            self.visual_model = pin.buildGeomFromUrdf(
+                model, str(src.urdf_path), pin.GeometryType.VISUAL,
+                package_dirs=[str(p) for p in src.package_dirs])
+        if model.nq != model.nv:
+            raise InvalidURDF(
+                f"robot: '{src.name}' has joints with nq != nv (continuous or free joints); "
+                "only revolute and prismatic joints are supported (lock the others)")
+        if model.nv < 1:
+            raise InvalidURDF(f"robot: '{src.name}' has no moving joint")
+        self.model = model
+        self.hand_frame = hand_frame
+        self.hand_fid = self._frame_id(hand_frame, "hand_frame")
+        self.brace_specs = tuple(braces)
+        self.brace_fids: list[int] = []
+        for k, spec in enumerate(self.brace_specs):
+            self.brace_fids.append(self._brace_frame(spec, k))
+        for k, fid in enumerate(self.brace_fids):
+            if fid == self.hand_fid or (
+                self.model.frames[fid].parentJoint == self.model.frames[self.hand_fid].parentJoint
+                and np.allclose(self.model.frames[fid].placement.translation,
+                                self.model.frames[self.hand_fid].placement.translation)):
+                raise InvalidFrame(
+                    f"braces[{k}].frame: brace point '{self.brace_specs[k].label}' is the hand "
+                    f"frame '{hand_frame}'; the hand and the brace points must differ")
+        if len(set(self.brace_fids)) != len(self.brace_fids):
+            raise InvalidFrame("braces: the same brace point is listed twice")
+        self._setup_payload(payload_frame)
+        self.data = self.model.createData()
+
+    # ----------------------------------------------------------------------------------- frames
+    @property
+    def n(self) -> int:
+        """Number of joints n (= nv) [-]."""
+        return int(self.model.nv)
+
+    @property
+    def p(self) -> int:
+        """Number of brace points p [-]."""
+        return len(self.brace_fids)
+
+    def frame_names(self) -> list[str]:
+        return _frame_names(self.model)
+
+    def _frame_id(self, name: str, field: str) -> int:
+        if not isinstance(name, str) or not self.model.existFrame(name):
+            raise InvalidFrame(
+                f"{field}: no frame '{name}' in robot '{self.source.name}'; "
+                f"frames are {self.frame_names()}")
+        return int(self.model.getFrameId(name))
+
+    def _brace_frame(self, spec: BracePointSpec, k: int) -> int:
+        if (spec.frame is None) == (spec.link is None):
+            raise InvalidParameter(f"braces[{k}]: give either 'frame' or 'link' (with 'point_m')")
+        if spec.frame is not None:
+            fid = self._frame_id(spec.frame, f"braces[{k}].frame")
+        else:
+            assert spec.link is not None
+            bodies = [f.name for f in self.model.frames if f.type == pin.FrameType.BODY]
+            if spec.link not in bodies:
+                raise InvalidFrame(
+                    f"braces[{k}].link: no link '{spec.link}' in robot '{self.source.name}'; "
+                    f"links are {bodies}")
+            parent = self.model.getFrameId(spec.link, pin.FrameType.BODY)
+            pf = self.model.frames[parent]
+            place = pf.placement * pin.SE3(np.eye(3), np.asarray(spec.point_m, dtype=float))
+            fname = f"brace{k}_{spec.link}"
+            fid = self.model.addFrame(
+                pin.Frame(fname, pf.parentJoint, parent, place, pin.FrameType.OP_FRAME))
+        if self.model.frames[fid].parentJoint == 0:
+            raise SingularBrace(
+                f"braces[{k}]: brace point '{spec.label}' is on the fixed base; no joint moves it")
+        return int(fid)
+
+    # ---------------------------------------------------------------------------------- payload
+    def _setup_payload(self, payload_frame: str | None) -> None:
+        fid = self.hand_fid if payload_frame is None else self._frame_id(payload_frame,
+                                                                         "payload_frame")
+        frame = self.model.frames[fid]
+        holder = fid
+        # the URDF inertia of a fixed link is recorded on its FIXED_JOINT frame (pitfall 1)
+        parent = self.model.frames[frame.parentFrame]
+        if frame.type == pin.FrameType.BODY and parent.type == pin.FrameType.FIXED_JOINT:
+            holder = frame.parentFrame
+        hf = self.model.frames[holder]
+        self._payload_joint = int(hf.parentJoint)
+        self._payload_placement = hf.placement.copy()
+        urdf_inertia = hf.placement.act(hf.inertia)
+        self._base_inertia = self.model.inertias[self._payload_joint] - urdf_inertia
+        self.payload_fid = fid
+        self.payload_kg = float(hf.inertia.mass)
+        self.set_payload_mass(0.0)
+
+    def set_payload_mass(self, mass_kg: float) -> None:
+        """Set the payload to a point mass of ``mass_kg`` [kg] at the payload frame, without
+        reparsing the URDF (4 µs)."""
+        if not np.isfinite(mass_kg) or mass_kg < 0:
+            raise InvalidParameter(f"payload_kg: must be a finite mass >= 0 kg, got {mass_kg}")
+        point = pin.Inertia(float(mass_kg), np.zeros(3), np.zeros((3, 3)))
+        self.model.inertias[self._payload_joint] = (
+            self._base_inertia + self._payload_placement.act(point))
+        self.payload_kg = float(mass_kg)
+
+    # ------------------------------------------------------------------------------- kinematics
+    def frame_position(self, q: np.ndarray, fid: int) -> np.ndarray:
+        """World position [m] of frame ``fid`` at configuration q [rad]."""
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, fid).translation.copy()
+
+    def frame_jacobian(self, q: np.ndarray, fid: int) -> np.ndarray:
+        """Linear world-aligned Jacobian (3, n) [m/rad] of the frame origin."""
+        return pin.computeFrameJacobian(self.model, self.data, q, fid, LWA)[:3].copy()
+
+    def planar_axis(self) -> np.ndarray | None:
+        """The common world axis of all joints at q = 0 when the arm is planar, else ``None``."""
+        q0 = pin.neutral(self.model)
+        pin.computeJointJacobians(self.model, self.data, q0)
+        axes = []
+        for j in range(1, self.model.njoints):
+            jm = self.model.joints[j]
+            col = pin.getJointJacobian(self.model, self.data, j, LWA)[:, jm.idx_v]
+            w = col[3:]
+            if np.linalg.norm(w) < 1e-9:
+                return None  # prismatic: treat as spatial
+            axes.append(w / np.linalg.norm(w))
+        a0 = axes[0]
+        if all(abs(abs(float(a0 @ a)) - 1.0) < 1e-9 for a in axes):
+            return a0 * np.sign(a0[np.argmax(np.abs(a0))])
+        return None

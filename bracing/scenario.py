@@ -1,0 +1,372 @@
+"""Scenario files: TOML in ``scenarios/`` (or any path) -> validated, typed, frozen parameters.
+
+Every field has a unit in its name or docstring. Unknown keys, wrong types, NaN and infinities
+are refused with a one-line :class:`ScenarioError` that names the field. ``--set KEY=VALUE``
+overrides use dotted keys (``target.center_m=[1.0,0.5]``, ``braces.0.fn_desired_N=20``); VALUE is
+read as JSON when it parses, otherwise as a string.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import tomllib
+import types
+import typing
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, Union, get_args, get_origin
+
+from bracing.errors import ScenarioError
+
+SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
+
+Vec = tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class Brace:
+    """One brace point and its surface (Eq. 2, 13, 24, 28).
+
+    Attributes:
+        frame: name of an existing frame at the brace point (or use ``link`` + ``point_m``).
+        link: link that carries the brace point.
+        point_m: offset [m] of the point in the link frame.
+        normal: surface normal n (3,) [-], towards the robot.
+        surface_offset_m: d [m] of the plane n · r = d.
+        initial_m: brace point position at t = 0 [m]: (y, z) for planar arms, (x, y, z) spatial.
+        target_m: brace position target r_d2 [m] (y_d2 of Eq. 24 is its y); default: initial_m.
+        fn_desired_N: f_nd [N] (Eq. 28).
+        friction_K: sliding friction coefficient K [-] (Eq. 13), 0 <= K < 1.
+        kp: K_p2y [N/m] of Eq. 24.
+        kd: K_d2y [N·s/m] of Eq. 24.
+    """
+
+    frame: str | None = None
+    link: str | None = None
+    point_m: Vec = (0.0, 0.0, 0.0)
+    normal: Vec = (0.0, 0.0, 1.0)
+    surface_offset_m: float = 0.0
+    initial_m: Vec | None = None
+    target_m: Vec | None = None
+    fn_desired_N: float = 30.0
+    friction_K: float = 0.1
+    kp: float = 150.0
+    kd: float = 75.0
+
+
+@dataclass(frozen=True)
+class Hand:
+    """The hand task (Eq. 24, 31).
+
+    Attributes:
+        initial_m: hand position at t = 0 [m]: (y, z) planar, (x, y, z) spatial.
+        kp: K_p4 [N/m].
+        kd: K_d4 [N·s/m].
+        axes: world axes of the task (0 = x, 1 = y, 2 = z); empty: (1, 2) for an arm that moves
+            in the y-z plane, (0, 1, 2) otherwise.
+    """
+
+    initial_m: Vec = (0.9, 0.5)
+    kp: float = 300.0
+    kd: float = 100.0
+    axes: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class Target:
+    """The circular hand target of Eq. 26-27.
+
+    Attributes:
+        center_m: (y_c, z_c) planar or (x, y, z) spatial [m].
+        radius_m: circle radius [m].
+        period_s: time of one turn [s].
+        u, v: in-plane axes for a spatial circle (3,) [-]; planar: (y, z).
+    """
+
+    center_m: Vec = (0.9, 0.5)
+    radius_m: float = 0.2
+    period_s: float = 10.0
+    u: Vec = (1.0, 0.0, 0.0)
+    v: Vec = (0.0, 1.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Motor:
+    """Motor and drive constants of Sec. 4.1 (each a number or one value per joint).
+
+    Attributes:
+        D: joint viscous friction [N·m·s/rad].
+        Kt: motor torque constant [N·m/A].
+        R: resistance [ohm].
+        L: inductance [H].
+        Im: rotor inertia [kg·m^2].
+        k: reduction ratio [-].
+        dm: reducer viscous friction (motor side) [N·m·s/rad].
+        Km: joint torque constant [N·m/A]; default k·Kt.
+        Jm: joint-side rotor inertia [kg·m^2]; default k^2·Im.
+        Dm: joint-side reducer friction [N·m·s/rad]; default k^2·dm.
+        Kv: torque-to-voltage gain [V/(N·m)]; default R/Km.
+    """
+
+    D: float | tuple[float, ...] = 2.9
+    Kt: float | tuple[float, ...] = 0.2
+    R: float | tuple[float, ...] = 0.6
+    L: float | tuple[float, ...] = 0.1
+    Im: float | tuple[float, ...] = 1.64e-4
+    k: float | tuple[float, ...] = 3.0
+    dm: float | tuple[float, ...] = 0.1
+    Km: float | tuple[float, ...] | None = None
+    Jm: float | tuple[float, ...] | None = None
+    Dm: float | tuple[float, ...] | None = None
+    Kv: float | tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True)
+class Numerics:
+    """Integration and regularisation settings.
+
+    Attributes:
+        rtol, atol: error tolerances of the Dormand-Prince integrator.
+        max_step_s: largest integration step [s].
+        slip_width_mps: width w [m/s] of the smooth sign of the sliding direction (Eq. 6).
+        baumgarte_alpha, baumgarte_beta: constraint stabilisation gains [1/s].
+        painleve_ratio: stop when A of Eq. 19 falls below this fraction of M_c P.
+        energy_start_s: start time [s] of E* (Eq. 34).
+    """
+
+    rtol: float = 1e-7
+    atol: float = 1e-9
+    max_step_s: float = 0.02
+    slip_width_mps: float = 0.005
+    baumgarte_alpha: float = 20.0
+    baumgarte_beta: float = 20.0
+    painleve_ratio: float = 1e-3
+    energy_start_s: float = 3.0
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One simulation: robot, tasks, drives, numerics.
+
+    Attributes:
+        name: scenario name.
+        description: free text.
+        robot: a name in ``robots/``, a URDF path, or an example-robot-data arm (``erd:ur5``).
+        hand_frame: the hand frame.
+        payload_frame: frame of the payload point mass (empty: the hand frame).
+        payload_kg: payload mass M [kg], >= 0.
+        locked_joints: joints held at their neutral value.
+        mode: ``braced`` (Eq. 25) or ``free`` (Eq. 31).
+        duration_s: T [s].
+        output_dt_s: sampling interval of the outputs [s].
+        lift_off: what a brace force below zero does: ``stop`` the run, or ``continue`` as a free
+            arm that can touch down again.
+        initial_q_rad: an explicit initial configuration [rad]; empty: inverse kinematics.
+        ik_branch: for planar two-link segments, the side of the middle joint: ``up`` (above the
+            chord, the paper's pose) or ``down``.
+        braces, hand, target, motor, numerics: see their classes.
+    """
+
+    name: str = "unnamed"
+    description: str = ""
+    robot: str = "planar4r"
+    hand_frame: str = "hand"
+    payload_frame: str = "payload"
+    payload_kg: float = 0.0
+    locked_joints: tuple[str, ...] = ()
+    mode: Literal["braced", "free"] = "braced"
+    duration_s: float = 30.0
+    output_dt_s: float = 0.01
+    lift_off: Literal["stop", "continue"] = "stop"
+    initial_q_rad: tuple[float, ...] = ()
+    ik_branch: Literal["up", "down"] = "up"
+    braces: tuple[Brace, ...] = (Brace(frame="elbow", initial_m=(0.4, 0.0)),)
+    hand: Hand = field(default_factory=Hand)
+    target: Target = field(default_factory=Target)
+    motor: Motor = field(default_factory=Motor)
+    numerics: Numerics = field(default_factory=Numerics)
+
+    def __post_init__(self) -> None:
+        if not self.duration_s > 0:
+            raise ScenarioError(f"duration_s: must be > 0 s, got {self.duration_s}")
+        if not 0 < self.output_dt_s <= self.duration_s:
+            raise ScenarioError(
+                f"output_dt_s: must be in (0, duration_s], got {self.output_dt_s}")
+        if self.payload_kg < 0:
+            raise ScenarioError(f"payload_kg: must be >= 0 kg, got {self.payload_kg}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return _to_plain(dataclasses.asdict(self))
+
+    def with_overrides(self, overrides: Sequence[str]) -> Scenario:
+        return from_dict(apply_overrides(self.to_dict(), overrides))
+
+
+# ------------------------------------------------------------------------------- conversion
+def _to_plain(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {k: _to_plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_to_plain(v) for v in obj]
+    return obj
+
+
+def _type_name(tp: Any) -> str:
+    origin = get_origin(tp)
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is str:
+        return "a string"
+    if tp is bool:
+        return "true or false"
+    if origin is Literal:
+        return "one of " + ", ".join(repr(a) for a in get_args(tp))
+    if origin in (Union, types.UnionType):
+        return " or ".join(_type_name(a) for a in get_args(tp) if a is not type(None))
+    if origin is tuple:
+        return f"a list of {_type_name(get_args(tp)[0]).removeprefix('a ').removeprefix('an ')}s"
+    if dataclasses.is_dataclass(tp):
+        return "a table"
+    return str(tp)
+
+
+def _convert(value: Any, tp: Any, where: str) -> Any:
+    origin = get_origin(tp)
+    if origin in (Union, types.UnionType):
+        args = get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _convert(value, a, where)
+            except ScenarioError as exc:
+                errors.append(str(exc))
+        raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {value!r}")
+    if origin is Literal:
+        if value not in get_args(tp):
+            raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ScenarioError(f"{where}: must be a number, got {value!r}")
+        if not math.isfinite(value):
+            raise ScenarioError(f"{where}: must be finite, got {value!r}")
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ScenarioError(f"{where}: must be an integer, got {value!r}")
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            raise ScenarioError(f"{where}: must be a string, got {value!r}")
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ScenarioError(f"{where}: must be true or false, got {value!r}")
+        return value
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {value!r}")
+        item = get_args(tp)[0]
+        return tuple(_convert(v, item, f"{where}[{k}]") for k, v in enumerate(value))
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise ScenarioError(f"{where}: must be a table, got {value!r}")
+        return _build(tp, value, where)
+    raise ScenarioError(f"{where}: unsupported field type {tp}")  # pragma: no cover
+
+
+def _build(cls: Any, data: dict[str, Any], where: str = "") -> Any:
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    kwargs = {}
+    for key, value in data.items():
+        path = f"{where}.{key}" if where else key
+        if key not in names:
+            raise ScenarioError(f"{path}: unknown field; allowed: {', '.join(names)}")
+        kwargs[key] = _convert(value, hints[key], path)
+    try:
+        return cls(**kwargs)
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where + '.' if where else ''}{exc}") from None
+
+
+def from_dict(data: dict[str, Any]) -> Scenario:
+    """A :class:`Scenario` from plain data (as read from TOML or JSON), strictly validated."""
+    if not isinstance(data, dict):
+        raise ScenarioError("scenario: must be a table of fields")
+    return typing.cast(Scenario, _build(Scenario, data))
+
+
+# -------------------------------------------------------------------------------- overrides
+def _parse_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """Apply ``KEY=VALUE`` overrides (dotted keys, list indices) to complete scenario data
+    (as :meth:`Scenario.to_dict` gives): every key must already exist."""
+    out = json.loads(json.dumps(data))
+    for item in overrides:
+        key, eq, text = item.partition("=")
+        if not eq:
+            raise ScenarioError(f"--set {item}: must be KEY=VALUE")
+        parts = key.strip().split(".")
+        if not all(parts):
+            raise ScenarioError(f"--set {item}: empty key")
+        node: Any = out
+        for depth, part in enumerate(parts):
+            here = ".".join(parts[: depth + 1])
+            if isinstance(node, list):
+                if not part.isdigit() or int(part) >= len(node):
+                    raise ScenarioError(f"--set {key}: '{here}' needs an index 0..{len(node) - 1}")
+                slot: Any = int(part)
+            elif isinstance(node, dict):
+                if part not in node:
+                    raise ScenarioError(
+                        f"--set {key}: unknown key '{here}'; allowed here: {', '.join(node)}")
+                slot = part
+            else:
+                raise ScenarioError(f"--set {key}: '{'.'.join(parts[:depth])}' has no fields")
+            if depth == len(parts) - 1:
+                node[slot] = _parse_value(text)
+            else:
+                node = node[slot]
+    return out
+
+
+# ---------------------------------------------------------------------------------- loading
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def load_scenario(spec: str, overrides: Sequence[str] | None = None) -> Scenario:
+    """Load a scenario by name (``scenarios/NAME.toml``) or path, then apply overrides."""
+    path = SCENARIO_DIR / f"{spec}.toml"
+    if not path.is_file():
+        path = Path(spec).expanduser()
+    if not path.is_file():
+        raise ScenarioError(
+            f"scenario: '{spec}' is neither a scenario name ({', '.join(scenario_names())}) "
+            "nor a file")
+    text = path.read_text()
+    try:
+        data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise ScenarioError(f"scenario: {path.name} does not parse: {exc}") from None
+    if not isinstance(data, dict):
+        raise ScenarioError(f"scenario: {path.name} must hold a table of fields")
+    data.setdefault("name", path.stem)
+    scenario = from_dict(data)
+    return scenario.with_overrides(overrides) if overrides else scenario
