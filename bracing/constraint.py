@@ -17,6 +17,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from bracing import kernel
 from bracing.errors import InvalidParameter
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -130,8 +131,6 @@ class BraceConstraint:
         self.unit_normals = np.array([s.unit_normal for s in surfaces]).reshape(-1, 3)
         self.offsets = np.array([s.offset_m for s in surfaces], dtype=float)
         self.P = 1.0 / np.linalg.norm(self.normals, axis=1) if surfaces else np.zeros(0)
-        self._normal_rows = self.normals[:, None, :]          # (p, 1, 3)
-        self._unit_rows = self.unit_normals[:, None, :]
 
     @property
     def p(self) -> int:
@@ -159,18 +158,10 @@ class BraceConstraint:
             r[k] = pin.updateFramePlacement(model, data, fid).translation  # copied into r
             Js[k] = pin.getFrameJacobian(model, data, fid, LWA)[:3]           # (3, n), Eq. 4
             drift_vec[k] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear
-        rdot = Js @ dq                                                        # (p, 3)
-        nrow = self._normal_rows                                              # (p, 1, 3)
-        Cq = (nrow @ Js)[:, 0, :]                                             # dC/dq^T (p, n)
-        vt = rdot - (self._unit_rows @ rdot[:, :, None])[:, :, 0] * self.unit_normals
-        s2 = (vt[:, None, :] @ vt[:, :, None])[:, 0, 0]
-        slip_dir = vt / np.sqrt(s2 + self.width2)[:, None]                   # Eq. 6, regularised
-        Jt_T = (slip_dir[:, None, :] @ Js)[:, 0, :].T                         # Eq. 8, (n, p)
-        C = (nrow @ r[:, :, None])[:, 0, 0] - self.offsets                    # Eq. 2
-        Cdot = (nrow @ rdot[:, :, None])[:, 0, 0]
-        drift = (nrow @ drift_vec[:, :, None])[:, 0, 0]                       # Eq. 12
+        rdot, C, Cdot, Cq, Jt_T, drift, slip, slip_dir = kernel.brace_kinematics(
+            self.normals, self.unit_normals, self.offsets, self.width2, r, Js, drift_vec, dq)
         return ConstraintTerms(r=r, J=Js, rdot=rdot, C=C, Cdot=Cdot, Cq=Cq, Jc_T=Cq.T * self.P,
-                               Jt_T=Jt_T, drift=drift, slip=np.sqrt(s2), slip_dir=slip_dir,
+                               Jt_T=Jt_T, drift=drift, slip=slip, slip_dir=slip_dir,
                                P=self.P, K=self.K)                               # Jc: Eq. 5, 7
 
 
@@ -191,10 +182,7 @@ class ForceRelation(NamedTuple):
 
     def force(self, tau: np.ndarray) -> np.ndarray:
         """f_n [N] from Eq. 1 for joint torques tau [N·m]."""
-        rhs = self.a - self.B @ tau
-        if self.A.shape == (1, 1):
-            return rhs / self.A[0, 0]
-        return np.linalg.solve(self.A, rhs)
+        return kernel.solve_force(self.A, self.a, self.B, np.asarray(tau, dtype=float))
 
 
 def force_relation(
@@ -212,9 +200,7 @@ def force_relation(
         stabilisation: extra constraint-acceleration term (p,) [m/s^2] added to the drift
             (Baumgarte: 2 alpha Cdot + beta^2 C), ``None`` for the exact Eq. 12.
     """
-    B = terms.Cq @ Minv                                        # Eq. 16, (p, n)
-    Mc = B @ terms.Cq.T                                        # (p, p)
-    A = Mc * terms.P[None, :] - B @ (terms.Jt_T * terms.K)     # Eq. 19
     drift = terms.drift if stabilisation is None else terms.drift + stabilisation
-    a = B @ bias - drift                                       # Eq. 17
+    B, a, A, Mc = kernel.force_relation(terms.Cq, Minv, terms.Jt_T, terms.K, terms.P,
+                                        np.asarray(bias, dtype=float), drift)   # Eq. 16-19
     return ForceRelation(B=B, a=a, A=A, Mc=Mc)

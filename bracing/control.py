@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from bracing import kernel
 from bracing.dynamics import StateTerms
 from bracing.errors import InvalidParameter
 
@@ -98,7 +99,9 @@ class HandTask:
         return self._kp * (rd - st.hand) + self._kd * (drd - st.hand_vel)
 
     def torque(self, t: float, st: StateTerms) -> np.ndarray:
-        return st.J_hand.T @ self.force(t, st)
+        """J_4^T times :meth:`force` [N·m]."""
+        rd, drd = self.target.position(t)
+        return kernel.hand_torque(self._kp, self._kd, rd, drd, st.hand, st.hand_vel, st.J_hand)
 
 
 class BracingController:
@@ -140,19 +143,14 @@ class BracingController:
         """p of Eq. 24 [N·m]."""
         b = st.brace
         assert b is not None
-        force = (np.einsum("pij,pj->pi", self._kp_proj, self.brace_targets - b.r)
-                 - np.einsum("pij,pj->pi", self._kd_proj, b.rdot))          # (p, 3)
-        return self.hand.torque(t, st) + np.einsum("pin,pi->n", b.J, force)
+        return self.hand.torque(t, st) + kernel.brace_torque(
+            self._kp_proj, self._kd_proj, self.brace_targets, b.r, b.rdot, b.J)
 
     def torque(self, t: float, st: StateTerms) -> np.ndarray:
         """tau of Eq. 23 [N·m]."""
         rel = st.relation
         assert rel is not None
-        B = rel.B                                             # (p, n)
-        BBt = B @ B.T
-        Bp = B.T / BBt[0, 0] if BBt.shape == (1, 1) else B.T @ np.linalg.inv(BBt)  # B^+ (n, p)
-        p = self.p_term(t, st)
-        return Bp @ (rel.a - rel.A @ self.fn_desired) + p - Bp @ (B @ p)
+        return kernel.bracing_torque(rel.B, rel.a, rel.A, self.fn_desired, self.p_term(t, st))
 
     def voltage(self, t: float, st: StateTerms) -> np.ndarray:
         """v of Eq. 25 [V]."""

@@ -18,6 +18,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
+from bracing import kernel
 from bracing.constraint import BraceConstraint, ConstraintTerms, ForceRelation, force_relation
 from bracing.errors import InvalidParameter
 from bracing.model import LWA, RobotModel
@@ -123,13 +124,11 @@ class CoupledDynamics:
     def check_painleve(self, st: StateTerms) -> None:
         """Raise :class:`PainleveStop` when friction drives A (Eq. 19) to zero or below."""
         assert st.relation is not None and st.brace is not None
-        A = st.relation.A
-        ref = st.relation.Mc * st.brace.P[None, :]
-        if A.shape == (1, 1):
-            a_min, r_min = float(A[0, 0]), float(ref[0, 0])
-        else:
-            a_min = float(np.linalg.eigvals(A).real.min())
-            r_min = float(np.linalg.eigvalsh(0.5 * (ref + ref.T)).min())
+        a_min, r_min = kernel.painleve_margin(st.relation.A, st.relation.Mc, st.brace.P)
+        self.check_margin(a_min, r_min)
+
+    def check_margin(self, a_min: float, r_min: float) -> None:
+        """Stop when the smallest eigenvalue of A falls below ``painleve_ratio`` of M_c P's."""
         if not a_min > self.painleve_ratio * r_min:
             raise PainleveStop(
                 f"Painlevé: A of Eq. 19 fell to {a_min:.3g} (M_c P = {r_min:.3g}); friction "
@@ -140,8 +139,10 @@ class CoupledDynamics:
         if st.relation is None or st.brace is None:
             return st.Minv @ (tau - st.bias), np.zeros(0)
         self.check_painleve(st)
-        fn = st.relation.force(tau)                               # Eq. 1
-        ddq = st.Minv @ (tau - st.bias + st.brace.contact_map @ fn)   # Eq. 20
+        fn = st.relation.force(tau)                                              # Eq. 1
+        b = st.brace
+        ddq = kernel.constrained_acceleration(st.Minv, np.asarray(tau, dtype=float), st.bias,
+                                              b.Jc_T, b.Jt_T, b.K, fn)           # Eq. 20
         return ddq, fn
 
     def rates(

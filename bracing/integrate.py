@@ -14,7 +14,7 @@ import numpy as np
 
 # Dormand-Prince 5(4) tableau
 _C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
-_A = (
+_A = tuple(np.array(row) for row in (
     (),
     (1 / 5,),
     (3 / 40, 9 / 40),
@@ -22,7 +22,7 @@ _A = (
     (19372 / 6561, -25360 / 2187, 64448 / 6561, -212 / 729),
     (9017 / 3168, -355 / 33, 46732 / 5247, 49 / 176, -5103 / 18656),
     (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
-)
+))
 _B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0])
 _E = _B - np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100,
                     1 / 40])
@@ -84,7 +84,7 @@ def dopri5(
             h_try = t_end - t if hit else h
             K[0] = k1
             for s in range(1, 7):
-                ys = y + h_try * (np.asarray(_A[s]) @ K[:s])
+                ys = y + h_try * (_A[s] @ K[:s])
                 K[s] = f(t + _C[s] * h_try, ys)
             st.evaluations += 6
             y_new = ys  # stage 7 point is the 5th-order solution (FSAL)

@@ -33,6 +33,7 @@ import math
 import os
 import re
 import secrets
+import subprocess
 import tempfile
 import threading
 from collections.abc import Iterable, Sequence
@@ -47,7 +48,6 @@ import numpy as np
 import pinocchio as pin
 import umsgpack
 from meshcat.servers.tree import SceneTree, find_node, walk
-from meshcat.servers.zmqserver import VIEWER_ROOT
 from pinocchio.visualize import MeshcatVisualizer
 
 from bracing.errors import BracingError, InvalidFrame, InvalidParameter, InvalidURDF
@@ -105,6 +105,8 @@ class ReplayRun:
         target_radius_m: radius of the target circle [m].
         target_normal: unit normal of the circle's plane, shape (3,).
         mode: ``"braced"``, ``"free"`` or ``""`` (unknown).
+        brace_offsets_m: per brace, the brace point in its frame [m], shape (3,); default: the
+            frame origins (empty tuple).
     """
 
     label: str
@@ -120,12 +122,14 @@ class ReplayRun:
     target_radius_m: float
     target_normal: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     mode: str = ""
+    brace_offsets_m: tuple[np.ndarray, ...] = ()
 
     def __post_init__(self) -> None:
         put = object.__setattr__
         t = np.asarray(self.t, dtype=float).reshape(-1)
         if t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
-            raise InvalidParameter(f"t: run '{self.label}' needs >= 1 finite, non-decreasing times [s]")
+            raise InvalidParameter(
+                f"t: run '{self.label}' needs >= 1 finite, non-decreasing times [s]")
         q = np.asarray(self.q, dtype=float)
         q = q.reshape(t.size, -1) if q.ndim == 1 else q
         if q.ndim != 2 or q.shape[0] != t.size or q.shape[1] == 0 or not np.all(np.isfinite(q)):
@@ -148,6 +152,12 @@ class ReplayRun:
             raise InvalidParameter(f"target_radius_m: must be >= 0 m, got {self.target_radius_m}")
         if not self.payload_kg >= 0:
             raise InvalidParameter(f"payload_kg: must be >= 0 kg, got {self.payload_kg}")
+        given = self.brace_offsets_m or [(0.0, 0.0, 0.0)] * len(frames)
+        offsets = tuple(_vec(o, 3, f"brace_offsets_m[{j}]") for j, o in enumerate(given))
+        if len(offsets) != len(frames):
+            raise InvalidParameter(f"brace_offsets_m: run '{self.label}' needs one offset per "
+                                   f"brace frame ({len(frames)}), got {len(offsets)}")
+        put(self, "brace_offsets_m", offsets)
         put(self, "t", t)
         put(self, "q", q)
         put(self, "fn", fn)
@@ -216,16 +226,23 @@ class ReplayRun:
         braces = get("braces")
         if not isinstance(braces, list):
             raise ReplayError(f"replay: {sc_path} field 'braces' must be a list")
-        frames, surfaces = [], []
+        frames, surfaces, offsets = [], [], []
         for j, brace in enumerate(braces):
             if not isinstance(brace, dict):
                 raise ReplayError(f"replay: {sc_path} field 'braces[{j}]' must be an object")
-            for key in ("frame", "normal", "offset_m"):
-                if key not in brace:
+            # a brace point is a frame, or a point point_m [m] in a link's frame
+            frame = brace.get("frame") if brace.get("frame") is not None else brace.get("link")
+            offset = brace.get("offset_m", brace.get("surface_offset_m"))  # both spellings
+            for key, value in (("frame", frame), ("normal", brace.get("normal")),
+                               ("offset_m", offset)):
+                if value is None:
                     raise ReplayError(f"replay: {sc_path} has no field 'braces[{j}].{key}'")
-            frames.append(str(brace["frame"]))
+            frames.append(str(frame))
             normal = numbers(f"braces[{j}].normal", brace["normal"], (3,))
-            surfaces.append((normal, float(numbers(f"braces[{j}].offset_m", brace["offset_m"], (1,))[0])))
+            surfaces.append((normal, float(numbers(f"braces[{j}].offset_m", offset, (1,))[0])))
+            point = brace.get("point_m") if brace.get("frame") is None else None
+            offsets.append(np.zeros(3) if point is None else
+                           numbers(f"braces[{j}].point_m", point, (3,)))
         p = _count_columns(cols, "fn")
         if p not in (0, len(frames)):
             raise ReplayError(f"replay: {ts_path} has {p} columns fn1..fn{p} but {sc_path} lists "
@@ -253,6 +270,7 @@ class ReplayRun:
                 target_radius_m=float(numbers("target.radius_m", get("target.radius_m"), (1,))[0]),
                 target_normal=normal,
                 mode=mode,
+                brace_offsets_m=tuple(offsets),
             )
         except InvalidParameter as exc:
             raise ReplayError(f"replay: {folder}: {exc}") from None
@@ -266,11 +284,13 @@ def _read_timeseries(path: Path) -> dict[str, np.ndarray]:
             data = np.loadtxt(fh, delimiter=",", ndmin=2)
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ReplayError(f"replay: {path} is not a numeric CSV with a header row ({first})") from None
+        raise ReplayError(
+            f"replay: {path} is not a numeric CSV with a header row ({first})") from None
     if data.shape[0] == 0:
         raise ReplayError(f"replay: {path} has no data rows")
     if data.shape[1] != len(names):
-        raise ReplayError(f"replay: {path} has {len(names)} header names but {data.shape[1]} columns")
+        raise ReplayError(
+            f"replay: {path} has {len(names)} header names but {data.shape[1]} columns")
     return {name: data[:, i] for i, name in enumerate(names)}
 
 
@@ -322,7 +342,7 @@ def resample(run: ReplayRun, fps: float = DEFAULT_FPS) -> tuple[np.ndarray, np.n
         raise InvalidParameter(f"fps: must be > 0 frames per second, got {fps}")
     keep = np.append(np.diff(run.t) > 0, True)
     t, q, fn = run.t[keep], run.q[keep], run.fn[keep]
-    n_frames = int(math.floor(run.duration_s * fps + 1e-9)) + 1
+    n_frames = math.floor(run.duration_s * fps + 1e-9) + 1
     tf = t[0] + np.arange(n_frames) / fps
     qf = np.stack([np.interp(tf, t, col) for col in q.T], axis=1)
     fnf = (np.stack([np.interp(tf, t, col) for col in fn.T], axis=1) if fn.shape[1]
@@ -397,13 +417,14 @@ def replay_frames(run: ReplayRun, fps: float = DEFAULT_FPS) -> ReplayFrames:
     hand, brace = np.empty((n, 3)), np.empty((n, len(brace_ids), 3))
     gpos, gquat = np.empty((n, g, 3)), np.empty((n, g, 4))
     stride = max(1, n // 60)
-    cloud = []
+    cloud: list[np.ndarray] = []
     for k in range(n):
         pin.framesForwardKinematics(model, data, qf[k])
         pin.updateGeometryPlacements(model, data, vmodel, vdata)
         hand[k] = data.oMf[hand_id].translation
         for j, fid in enumerate(brace_ids):
-            brace[k, j] = data.oMf[fid].translation
+            pose = data.oMf[fid]
+            brace[k, j] = pose.rotation @ run.brace_offsets_m[j] + pose.translation
         for i, pose in enumerate(vdata.oMg):
             gpos[k, i] = pose.translation
             gquat[k, i] = pin.Quaternion(pose.rotation).coeffs()  # (x, y, z, w)
@@ -456,12 +477,12 @@ class _Animation:
 
     def track(self, path: str, prop: str, jstype: str, values: Any,
               frames: np.ndarray | None = None) -> None:
-        """Add a track: ``prop`` is ``position`` / ``quaternion`` / ``scale`` / ``visible`` or
-        ``<child name>.<property>``; values (F, k) floats, or a list of bools with ``frames``."""
+        """Add a track: ``prop`` is ``position`` / ``quaternion`` / ``scale`` / ``visible``;
+        values (F, k) floats, or a list of bools with their ``frames``."""
         times = self.frames if frames is None else np.asarray(frames, dtype=float)
         vals = values if isinstance(values, list) else _f32(np.asarray(values).reshape(-1))
         self.clips.setdefault(path, []).append(
-            {"name": "." + prop if "." not in prop else prop, "type": jstype,
+            {"name": "." + prop, "type": jstype,
              "times": _f32(times), "values": vals})
 
     def lower(self) -> list[dict[str, Any]]:
@@ -520,9 +541,9 @@ class _Layout:
 
 
 def _layout(runs: Sequence[ReplayRun], frames: Sequence[ReplayFrames]) -> _Layout:
-    view = runs[0].target_normal.copy()
-    if abs(view[2]) > 0.9:  # a horizontal circle: look from above and slightly in front
-        view = _unit([0.0, -0.5, 1.0], "view")
+    normal = runs[0].target_normal  # look at the target circle face on, from slightly above
+    up = np.array([0.0, 0.0, 0.3])
+    view = _unit(normal + up, "view") if abs(normal[2]) < 0.9 else _unit([0.0, -0.5, 1.0], "view")
     side = np.cross([0.0, 0.0, 1.0], view)
     side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, 1.0, 0.0])
     clouds = [np.vstack([f.points, f.hand, _circle(r.target_center, r.target_normal,
@@ -609,21 +630,17 @@ def _draw_hand(vis: meshcat.Visualizer, anim: _Animation, fr: ReplayFrames, root
     if n < 2:
         return
     step = max(1, round(_PATH_PIECE_S * fps), math.ceil((n - 1) / _MAX_PATH_PIECES))
-    group = vis[f"{root}/hand_path"]
     material = mg.LineBasicMaterial(color=color, linewidth=2)
-    names, shown_at = [], []
     for k, a in enumerate(range(0, n - 1, step)):
         b = min(a + step, n - 1)
-        name = f"p{k:04d}"
-        piece = group[name]
+        piece = vis[f"{root}/hand_path/p{k:04d}"]
         piece.set_object(mg.Line(mg.PointsGeometry(fr.hand[a:b + 1].T.astype(np.float32)),
                                  material))
         piece.set_property("visible", False)
-        names.append(name)
-        shown_at.append(b)
-    path = group.path.lower()
-    for name, b in zip(names, shown_at, strict=True):  # one clip, a visibility track per piece
-        anim.track(path, f"{name}.visible", "boolean", [False, True], frames=np.array([0.0, b]))
+        # a clip per piece: a live server sends the animation before the objects, so tracks
+        # must bind to their own node's path, not to a child found by name
+        anim.track(piece.path.lower(), "visible", "boolean", [False, True],
+                   frames=np.array([0.0, b]))
 
 
 def _draw_braces(vis: meshcat.Visualizer, anim: _Animation, run: ReplayRun, fr: ReplayFrames,
@@ -679,7 +696,8 @@ def _draw_static(vis: meshcat.Visualizer, run: ReplayRun, fr: ReplayFrames, root
     label = vis[f"{root}/label"]
     label.set_transform(_pose(R, (mid[0], mid[1], top)))
     label["plate"].set_transform(_pose(translation=(0.0, 0.0, -0.002)))
-    label["plate"].set_object(mg.Box([0.62, 0.12, 0.002]), _material(color, 0.35, mg.MeshBasicMaterial))
+    label["plate"].set_object(mg.Box([0.62, 0.12, 0.002]),
+                              _material(color, 0.35, mg.MeshBasicMaterial))
     label["text"].set_object(_PlaneGeometry(0.62, 0.62),
                              mg.MeshBasicMaterial(map=_TextTexture(run.label), transparent=True))
 
@@ -730,13 +748,18 @@ class _SceneRecorder:
 
 @lru_cache(maxsize=1)
 def _viewer_js() -> str:
-    return (Path(VIEWER_ROOT) / "main.min.js").read_text(encoding="utf-8")
+    """meshcat's viewer bundle (three.js and the viewer), as meshcat-server embeds it."""
+    return (Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js").read_text(
+        encoding="utf-8")
 
 
 _PAGE = """<!DOCTYPE html>
 <html>
 <head><meta charset="utf-8"><title>{title}</title>
-<style>body {{ margin: 0; }} #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}</style>
+<style>
+body {{ margin: 0; }}
+#meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
+</style>
 </head>
 <body>
 <div id="meshcat-pane"></div>
@@ -768,7 +791,7 @@ def _static_html(commands: Sequence[bytes], title: str) -> str:
 
 def scene_html(runs: Any, fps: float = DEFAULT_FPS, *, arrow_m_per_n: float = ARROW_M_PER_N,
                title: str | None = None) -> str:
-    """The self-contained HTML replay of one run or several side by side (see :func:`build_scene`)."""
+    """The self-contained HTML replay of one run or several side by side (:func:`build_scene`)."""
     recorder = _SceneRecorder()
     vis = meshcat.Visualizer(window=recorder)
     run_list = _as_runs(runs)
@@ -868,7 +891,7 @@ def stop_server(vis: meshcat.Visualizer, timeout_s: float = 5.0) -> None:
         proc.terminate()
         try:
             proc.wait(timeout=timeout_s)
-        except Exception:  # noqa: BLE001 - a stuck server is killed
+        except subprocess.TimeoutExpired:  # a stuck server is killed
             proc.kill()
             proc.wait(timeout=timeout_s)
 

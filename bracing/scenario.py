@@ -137,8 +137,8 @@ class Numerics:
         energy_start_s: start time [s] of E* (Eq. 34).
     """
 
-    rtol: float = 1e-7
-    atol: float = 1e-9
+    rtol: float = 1e-6
+    atol: float = 1e-8
     max_step_s: float = 0.02
     slip_width_mps: float = 0.005
     baumgarte_alpha: float = 20.0

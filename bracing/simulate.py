@@ -17,13 +17,14 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from bracing import kernel
 from bracing.constraint import BraceConstraint, PlaneSurface
 from bracing.control import BracingController, CircleTarget, FreeController, HandTask, PDGains
 from bracing.dynamics import CoupledDynamics, PainleveStop, StateTerms
 from bracing.errors import InvalidParameter, ScenarioError, UnreachableError
 from bracing.ik import IKTarget, solve_initial_pose
 from bracing.integrate import IntegratorStats, StepCollapse, dopri5
-from bracing.model import BracePointSpec, RobotModel
+from bracing.model import LWA, BracePointSpec, RobotModel
 from bracing.motor import DriveParameters
 from bracing.scenario import Scenario
 
@@ -244,24 +245,11 @@ class Simulation:
         active: list[tuple[int, ...]] = [tuple(range(p)) if self.braced else ()]
         events: list[dict[str, Any]] = []
         last_fn: list[np.ndarray] = [np.zeros(0)]
-        R, Dt = self.drive.R, self.drive.D_total
 
         def rhs(t: float, y: np.ndarray) -> np.ndarray:
-            q, dq, i = y[:n], y[n:2 * n], y[2 * n:nq]
-            dyn, ctrl = self.system(active[0])
-            st = dyn.terms(q, dq)
-            v = ctrl.voltage(t, st)
-            ddq, fn, di = dyn.rates(st, dq, i, v)
-            last_fn[0] = fn
-            b = st.brace
-            if b is not None:
-                # friction loss K f_n (s · rdot) and normal-force work f_n P Cdot
-                fric = np.dot(b.K * fn, (b.slip_dir[:, None, :] @ b.rdot[:, :, None])[:, 0, 0])
-                normal = np.dot(fn * b.P, b.Cdot)
-            else:
-                fric = normal = 0.0
-            return np.concatenate((dq, ddq, di, v * i,
-                                   (np.dot(R, i * i), np.dot(Dt, dq * dq), fric, normal)))
+            out = np.empty_like(y)
+            last_fn[0] = self.rates(active[0], t, y[:n], y[n:2 * n], y[2 * n:nq], out)[0]
+            return out
 
         N = len(t_out)
         rec = {
@@ -274,18 +262,18 @@ class Simulation:
         }
         reached = [0]
 
+        scratch = np.empty_like(y0)
+
         def on_sample(k: int, t: float, y: np.ndarray) -> None:
             q, dq, i = y[:n], y[n:2 * n], y[2 * n:nq]
-            dyn, ctrl = self.system(active[0])
-            st = dyn.terms(q, dq)
-            v = ctrl.voltage(t, st)
-            _, fn = dyn.accelerations(st, self.drive.torque(i))
+            fn, v = self.rates(active[0], t, q, dq, i, scratch)
+            dyn = self.system(active[0])[0]
             rec["q"][k], rec["dq"][k], rec["i"][k], rec["v"][k] = q, dq, i, v
             if self.braced:
                 full = np.zeros(p)
                 full[list(active[0])] = fn
                 rec["fn"][k] = full
-            rec["hand"][k] = st.hand
+            rec["hand"][k] = dyn.data.oMf[self.robot.hand_fid].translation
             rec["hand_d"][k] = self.target.position(t)[0]
             for j, fid in enumerate(self.robot.brace_fids):
                 r = pin.updateFramePlacement(dyn.model, dyn.data, fid).translation
@@ -351,6 +339,45 @@ class Simulation:
             stop_reason=stop_reason, stop_message=stop_message, events=events, stats=stats,
             wall_time_s=wall, hand_axes=self.hand_axes)
 
+    def rates(self, active: tuple[int, ...], t: float, q: np.ndarray, dq: np.ndarray,
+              i: np.ndarray, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The closed-loop right-hand side, fused: Pinocchio terms, then one compiled call.
+
+        Fills ``out`` with (dq, ddq, di/dt, v_j i_j, R i^2, (D + D_m) dq^2, friction loss,
+        normal-force work) and returns (f_n [N], v [V]). Same equations as :meth:`CoupledDynamics.rates`
+        with the controller's voltage, without building the intermediate records.
+        """
+        dyn, ctrl = self.system(active)
+        model, data, drv = dyn.model, dyn.data, self.drive
+        pin.computeAllTerms(model, data, q, dq)
+        Minv = pin.computeMinverse(model, data, q)
+        hid = self.robot.hand_fid
+        hand = pin.updateFramePlacement(model, data, hid).translation
+        J_hand = pin.getFrameJacobian(model, data, hid, LWA)[:3]
+        rd, drd = self.target.position(t)
+        task = self.hand_task
+        if not active:
+            v = kernel.free_rates(out, Minv, data.nle, dq, i, drv.D_total, drv.Km, drv.R,
+                                  drv.inv_L, drv.Kv, task._kp, task._kd, rd, drd, hand, J_hand)
+            return _NO_FORCE, v
+        assert isinstance(ctrl, BracingController) and dyn.constraint is not None
+        cons = dyn.constraint
+        p = cons.p
+        r = np.empty((p, 3))
+        Js = np.empty((p, 3, self.robot.n))
+        acc = np.empty((p, 3))
+        for k, fid in enumerate(cons.frame_ids):
+            r[k] = pin.updateFramePlacement(model, data, fid).translation
+            Js[k] = pin.getFrameJacobian(model, data, fid, LWA)[:3]
+            acc[k] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear
+        fn, v, a_min, r_min = kernel.braced_rates(
+            out, Minv, data.nle, dq, i, drv.D_total, drv.Km, drv.R, drv.inv_L, drv.Kv,
+            task._kp, task._kd, rd, drd, hand, J_hand, cons.normals, cons.unit_normals,
+            cons.offsets, cons.P, cons.K, cons.width2, dyn.alpha, dyn.beta2, r, Js, acc,
+            ctrl._kp_proj, ctrl._kd_proj, ctrl.brace_targets, ctrl.fn_desired)
+        dyn.check_margin(a_min, r_min)
+        return fn, v
+
     def _impact(self, q: np.ndarray, dq: np.ndarray, points: list[int]) -> np.ndarray:
         """Plastic impact of brace points ``points``: remove their approach velocity along the
         normal with the impulse that the inertia M + J_m would take (no bounce)."""
@@ -369,6 +396,9 @@ class Simulation:
 
 class _LiftOff(Exception):
     pass
+
+
+_NO_FORCE = np.zeros(0)
 
 
 def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None

@@ -39,8 +39,12 @@ def register(subparsers: Any) -> None:
     p = subparsers.add_parser(
         "sweep",
         help="run the brace-position grid (resumable; local processes or a Dask cluster)",
-        description=__doc__,
-        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description=(
+            "Run evaluate_point on every point of the grid (brace position x target centre x "
+            "payload), appending each result to a CSV file; rerunning the same command resumes "
+            "an interrupted sweep. Prints, per centre and payload, the brace position with the "
+            "least bracing energy E* among the points whose status is 'ok'."
+        ),
     )
     p.add_argument(
         "--yd2",

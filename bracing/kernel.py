@@ -1,0 +1,227 @@
+"""Compiled arithmetic of the paper's equations (numba), one function per group of equations.
+
+Pinocchio supplies M + J_m, its inverse, h + g, frame positions, Jacobians and classical drifts;
+everything computed from them lives here, once, and is used both by the readable classes
+(:mod:`bracing.constraint`, :mod:`bracing.dynamics`, :mod:`bracing.control`) and by the fused
+right-hand side of the simulator. Shapes: n joints, p brace points.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+_opts = {"cache": True, "fastmath": False, "nogil": True}
+
+
+@njit(**_opts)
+def brace_kinematics(normals, unit_normals, offsets, width2, r, Js, drift_vec, dq):  # type: ignore[no-untyped-def]
+    """Eq. 2-12 for p brace points on planes n_i · r = d_i.
+
+    Args:
+        normals: n_i (p, 3); unit_normals: n_i / |n_i| (p, 3); offsets: d_i (p,) [m].
+        width2: squared regularisation width w^2 [m^2/s^2] of the sliding direction (Eq. 6).
+        r: positions (p, 3) [m]; Js: linear Jacobians (p, 3, n) [m/rad];
+        drift_vec: classical accelerations at ddq = 0 (p, 3) [m/s^2]; dq: (n,) [rad/s].
+
+    Returns:
+        rdot (p, 3) [m/s], C (p,) (Eq. 2), Cdot (p,), Cq = dC/dq^T (p, n),
+        Jt_T (n, p) (Eq. 6, 8), drift (p,) (Eq. 12), slip speed (p,) [m/s], slip_dir (p, 3).
+    """
+    p, n = Js.shape[0], Js.shape[2]
+    rdot = np.zeros((p, 3))
+    C = np.zeros(p)
+    Cdot = np.zeros(p)
+    Cq = np.zeros((p, n))
+    Jt_T = np.zeros((n, p))
+    drift = np.zeros(p)
+    slip = np.zeros(p)
+    slip_dir = np.zeros((p, 3))
+    for k in range(p):
+        for a in range(3):
+            s = 0.0
+            for j in range(n):
+                s += Js[k, a, j] * dq[j]
+            rdot[k, a] = s
+        un = 0.0
+        for a in range(3):
+            C[k] += normals[k, a] * r[k, a]
+            Cdot[k] += normals[k, a] * rdot[k, a]
+            drift[k] += normals[k, a] * drift_vec[k, a]
+            un += unit_normals[k, a] * rdot[k, a]
+        C[k] -= offsets[k]
+        vt = np.empty(3)
+        s2 = 0.0
+        for a in range(3):
+            vt[a] = rdot[k, a] - un * unit_normals[k, a]
+            s2 += vt[a] * vt[a]
+        slip[k] = math.sqrt(s2)
+        den = math.sqrt(s2 + width2)
+        for a in range(3):
+            slip_dir[k, a] = vt[a] / den
+        for j in range(n):
+            cq = 0.0
+            jt = 0.0
+            for a in range(3):
+                cq += normals[k, a] * Js[k, a, j]
+                jt += slip_dir[k, a] * Js[k, a, j]
+            Cq[k, j] = cq
+            Jt_T[j, k] = jt
+    return rdot, C, Cdot, Cq, Jt_T, drift, slip, slip_dir
+
+
+@njit(**_opts)
+def force_relation(Cq, Minv, Jt_T, K, P, bias, drift_total):  # type: ignore[no-untyped-def]
+    """Eq. 15-19: B = Cq M^-1, M_c = B Cq^T, A = M_c P - B J_t^T K, a = B bias - drift.
+
+    Args:
+        Cq: (p, n); Minv: (n, n); Jt_T: (n, p); K, P: (p,); bias: D dq + h + g (n,) [N·m];
+        drift_total: drift of Eq. 12 plus stabilisation (p,) [m/s^2].
+
+    Returns:
+        B (p, n), a (p,), A (p, p), Mc (p, p).
+    """
+    B = Cq @ Minv
+    Mc = B @ Cq.T
+    BJt = B @ Jt_T
+    p = Cq.shape[0]
+    A = np.empty((p, p))
+    for i in range(p):
+        for j in range(p):
+            A[i, j] = Mc[i, j] * P[j] - BJt[i, j] * K[j]
+    a = B @ bias - drift_total
+    return B, a, A, Mc
+
+
+@njit(**_opts)
+def solve_force(A, a, B, tau):  # type: ignore[no-untyped-def]
+    """f_n [N] from Eq. 1: A f_n = a - B tau."""
+    rhs = a - B @ tau
+    if A.shape[0] == 1:
+        return rhs / A[0, 0]
+    return np.linalg.solve(A, rhs)
+
+
+@njit(**_opts)
+def painleve_margin(A, Mc, P):  # type: ignore[no-untyped-def]
+    """(smallest eigenvalue real part of A, smallest eigenvalue of M_c P): A -> 0 is Painlevé."""
+    if A.shape[0] == 1:
+        return A[0, 0], Mc[0, 0] * P[0]
+    ref = Mc * P.reshape(1, -1)
+    sym = 0.5 * (ref + ref.T)
+    return np.min(np.linalg.eigvals(A.astype(np.complex128)).real), np.min(np.linalg.eigvalsh(sym))
+
+
+@njit(**_opts)
+def constrained_acceleration(Minv, tau, bias, Jc_T, Jt_T, K, fn):  # type: ignore[no-untyped-def]
+    """Eq. 20: ddq = (M + J_m)^-1 (tau - bias + (J_c^T - J_t^T K) f_n) [rad/s^2]."""
+    g = tau - bias
+    n, p = Jc_T.shape
+    for j in range(n):
+        for k in range(p):
+            g[j] += (Jc_T[j, k] - Jt_T[j, k] * K[k]) * fn[k]
+    return Minv @ g
+
+
+@njit(**_opts)
+def hand_torque(kp, kd, rd, drd, hand, hand_vel, J_hand):  # type: ignore[no-untyped-def]
+    """J_4^T [K_p4 (r_d - r) + K_d4 (dr_d - dr)] of Eq. 24 and 31 [N·m]; kp, kd (3,) per axis."""
+    f = kp * (rd - hand) + kd * (drd - hand_vel)
+    n = J_hand.shape[1]
+    out = np.zeros(n)
+    for j in range(n):
+        for a in range(3):
+            out[j] += J_hand[a, j] * f[a]
+    return out
+
+
+@njit(**_opts)
+def brace_torque(kp_proj, kd_proj, targets, r, rdot, Js):  # type: ignore[no-untyped-def]
+    """Brace term of Eq. 24: sum_i J_i^T [K_p P_i (r_di - r_i) - K_d P_i dr_i] [N·m]."""
+    p, n = Js.shape[0], Js.shape[2]
+    out = np.zeros(n)
+    for k in range(p):
+        f = kp_proj[k] @ (targets[k] - r[k]) - kd_proj[k] @ rdot[k]
+        for j in range(n):
+            for a in range(3):
+                out[j] += Js[k, a, j] * f[a]
+    return out
+
+
+@njit(**_opts)
+def bracing_torque(B, a, A, fn_desired, p_vec):  # type: ignore[no-untyped-def]
+    """Eq. 23: tau = B^+ (a - A f_nd) + (I - B^+ B) p, B^+ = B^T (B B^T)^-1 [N·m]."""
+    BBt = B @ B.T
+    if BBt.shape[0] == 1:
+        Bp = B.T / BBt[0, 0]
+    else:
+        Bp = B.T @ np.linalg.inv(BBt)
+    return Bp @ (a - A @ fn_desired) + p_vec - Bp @ (B @ p_vec)
+
+
+@njit(**_opts)
+def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, rd, drd, hand,  # type: ignore[no-untyped-def]
+                 J_hand, normals, unit_normals, offsets, P, K, width2, alpha, beta2, r, Js,
+                 drift_vec, kp_proj, kd_proj, targets, fn_desired):
+    """The whole right-hand side of a braced arm under the bracing controller (Eq. 1-25).
+
+    Fills ``out`` with (dq, ddq, di/dt, v_j i_j, R i^2, (D + D_m) dq^2, friction loss,
+    normal-force work) and returns (f_n, v, min eig A, min eig M_c P).
+    """
+    n = dq.shape[0]
+    rdot, C, Cdot, Cq, Jt_T, drift, slip, slip_dir = brace_kinematics(
+        normals, unit_normals, offsets, width2, r, Js, drift_vec, dq)
+    bias = nle + Dtot * dq
+    drift_total = drift + 2.0 * alpha * Cdot + beta2 * C          # Eq. 12 + Baumgarte
+    B, a, A, Mc = force_relation(Cq, Minv, Jt_T, K, P, bias, drift_total)
+    p_vec = hand_torque(kp_h, kd_h, rd, drd, hand, J_hand @ dq, J_hand) + brace_torque(
+        kp_proj, kd_proj, targets, r, rdot, Js)                     # Eq. 24
+    v = Kv * bracing_torque(B, a, A, fn_desired, p_vec)             # Eq. 23, 25
+    tau = Km * i                                                    # Eq. 20
+    fn = solve_force(A, a, B, tau)                                  # Eq. 1
+    Jc_T = Cq.T * P.reshape(1, -1)                                  # Eq. 5, 7
+    ddq = constrained_acceleration(Minv, tau, bias, Jc_T, Jt_T, K, fn)
+    di = (v - R * i - Km * dq) * invL                               # Eq. 21
+    out[:n] = dq
+    out[n:2 * n] = ddq
+    out[2 * n:3 * n] = di
+    out[3 * n:4 * n] = v * i
+    out[4 * n] = np.sum(R * i * i)
+    out[4 * n + 1] = np.sum(Dtot * dq * dq)
+    fric = 0.0
+    work = 0.0
+    for k in range(fn.shape[0]):
+        sv = 0.0
+        for c in range(3):
+            sv += slip_dir[k, c] * rdot[k, c]
+        fric += K[k] * fn[k] * sv
+        work += fn[k] * P[k] * Cdot[k]
+    out[4 * n + 2] = fric
+    out[4 * n + 3] = work
+    a_min, r_min = painleve_margin(A, Mc, P)
+    return fn, v, a_min, r_min
+
+
+@njit(**_opts)
+def free_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, rd, drd, hand,  # type: ignore[no-untyped-def]
+               J_hand):
+    """Right-hand side of the free arm under the Jacobian-transpose controller (Eq. 31).
+
+    Fills ``out`` like :func:`braced_rates` (friction and normal work 0) and returns v.
+    """
+    n = dq.shape[0]
+    v = Kv * hand_torque(kp_h, kd_h, rd, drd, hand, J_hand @ dq, J_hand)   # Eq. 31
+    tau = Km * i
+    bias = nle + Dtot * dq
+    ddq = Minv @ (tau - bias)
+    out[:n] = dq
+    out[n:2 * n] = ddq
+    out[2 * n:3 * n] = (v - R * i - Km * dq) * invL
+    out[3 * n:4 * n] = v * i
+    out[4 * n] = np.sum(R * i * i)
+    out[4 * n + 1] = np.sum(Dtot * dq * dq)
+    out[4 * n + 2] = 0.0
+    out[4 * n + 3] = 0.0
+    return v
