@@ -70,24 +70,37 @@ def _solve_from(robot: RobotModel, targets: Sequence[IKTarget], rows: np.ndarray
     return sol.x, float(np.abs(sol.fun).max())
 
 
-def _reach_check(robot: RobotModel, targets: Sequence[IKTarget]) -> None:
-    """Necessary condition: each target is within the summed link lengths of its segment."""
+def chain_reach(robot: RobotModel, fid_from: int | None, fid_to: int) -> float:
+    """Largest distance [m] the links between two frames of a serial chain can span: the summed
+    distances between the joint origins in between (``fid_from`` None: from the first joint)."""
     model, data = robot.model, robot.model.createData()
     pin.framesForwardKinematics(model, data, pin.neutral(model))
-    prev_point = data.oMi[1].translation.copy()   # the first joint: a fixed point in space
-    prev_pos = prev_point.copy()
-    prev_joint = 1
+    if fid_from is None:
+        start, first = data.oMi[1].translation.copy(), 1
+    else:
+        start, first = data.oMf[fid_from].translation.copy(), model.frames[fid_from].parentJoint
+    pts = [start] + [data.oMi[j].translation for j in _chain_joints(model, fid_to) if j > first]
+    pts.append(data.oMf[fid_to].translation)
+    return float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:], strict=True)))
+
+
+def _reach_check(robot: RobotModel, targets: Sequence[IKTarget]) -> None:
+    """Necessary condition: each target is within the summed link lengths of its segment."""
+    model = robot.model
+    prev_fid: int | None = None
+    prev_pos: np.ndarray | None = None
     for t in sorted(targets, key=lambda t: len(_chain_joints(model, t.fid))):
-        chain = _chain_joints(model, t.fid)
-        pts = [prev_point] + [data.oMi[j].translation for j in chain if j > prev_joint]
-        pts.append(data.oMf[t.fid].translation)
-        reach = float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:], strict=True)))
+        reach = chain_reach(robot, prev_fid, t.fid)
+        if prev_pos is None:
+            data = model.createData()
+            pin.forwardKinematics(model, data, pin.neutral(model))
+            prev_pos = data.oMi[1].translation.copy()
         dist = float(np.linalg.norm(t.position - prev_pos))
         if dist > reach + 1e-9:
             raise UnreachableError(
                 f"{t.name}: {np.round(t.position, 4).tolist()} is out of reach: {dist:.3f} m from "
                 f"the previous point, the links between reach {reach:.3f} m")
-        prev_point, prev_pos, prev_joint = data.oMf[t.fid].translation.copy(), t.position, chain[-1]
+        prev_fid, prev_pos = t.fid, t.position
 
 
 def _branch_ok(robot: RobotModel, targets: Sequence[IKTarget], q: np.ndarray, side: str) -> bool:

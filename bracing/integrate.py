@@ -1,5 +1,6 @@
-"""Our own explicit integrator: Dormand-Prince 5(4) with adaptive steps that land exactly on the
-output times (so every sample is a true state, not an interpolation).
+"""Our own explicit integrator: Dormand-Prince 5(4) with adaptive steps and its 4th-order dense
+output (Hairer, Norsett, Wanner, Solving ODEs I, Sec. II.6) at the output times, so the output
+grid does not constrain the step size.
 
 The right-hand side may raise any exception to stop the run; the integrator returns what it had
 reached. A step size that collapses below ``min_step`` is reported as divergence.
@@ -11,6 +12,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from bracing.kernel import rk_error, rk_stage
 
 # Dormand-Prince 5(4) tableau
 _C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
@@ -24,6 +27,14 @@ _A = tuple(np.array(row) for row in (
     (35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84),
 ))
 _B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0])
+_A7 = np.zeros((7, 7))
+for _s, _row in enumerate(_A):
+    _A7[_s, : len(_row)] = _row
+
+#: dense-output coefficients of Dormand-Prince 5(4) (Hairer's CONTD5)
+_D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
+               -10690763975 / 1880347072, 701980252875 / 199316789632,
+               -1453857185 / 822651844, 69997945 / 29380423])
 _E = _B - np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100,
                     1 / 40])
 
@@ -69,50 +80,59 @@ def dopri5(
     """
     st = stats if stats is not None else IntegratorStats()
     t = float(t_out[0])
+    t_final = float(t_out[-1])
     y = np.array(y0, dtype=float)
     if on_sample is not None:
         on_sample(0, t, y)
     k1 = f(t, y)
     st.evaluations += 1
-    span = float(t_out[-1] - t_out[0])
+    span = t_final - t
     h = min(max_step, 1e-3 * max(span, 1e-3))
     K = np.empty((7, y.size))
-    for idx in range(1, len(t_out)):
-        t_end = float(t_out[idx])
-        while t < t_end - 1e-14 * max(1.0, abs(t_end)):
-            hit = h >= t_end - t
-            h_try = t_end - t if hit else h
-            K[0] = k1
-            for s in range(1, 7):
-                ys = y + h_try * (_A[s] @ K[:s])
-                K[s] = f(t + _C[s] * h_try, ys)
-            st.evaluations += 6
-            y_new = ys  # stage 7 point is the 5th-order solution (FSAL)
-            err_vec = h_try * (_E @ K)
-            scale = atol + rtol * np.maximum(np.abs(y), np.abs(y_new))
-            err = float(np.sqrt(np.mean((err_vec / scale) ** 2)))
-            if not np.isfinite(err):
-                err = 1e10
-            if err <= 1.0:
-                t = t_end if hit else t + h_try
-                y = y_new
-                k1 = K[6].copy()
-                st.steps += 1
-                if on_step is not None:
-                    replaced = on_step(t, y)
-                    if replaced is not None:
-                        y = replaced
-                        k1 = f(t, y)
-                        st.evaluations += 1
-                fac = min(5.0, max(0.2, 0.9 * err ** -0.2 if err > 1e-10 else 5.0))
-                # a step cut short to land on an output time says little about the free step
-                # size: keep that one unless the short step itself asks for less
-                h = (h if fac >= 1.0 else min(h, h_try * fac)) if hit else h_try * fac
-            else:
-                st.rejected += 1
-                h = h_try * max(0.2, 0.9 * err ** -0.2)
-            h = min(h, max_step)
-            if h < min_step:
-                raise StepCollapse(f"step size fell to {h:.2e} s at t = {t:.6g} s")
-        if on_sample is not None:
-            on_sample(idx, t, y)
+    ys = np.empty(y.size)
+    atol_v = np.broadcast_to(np.asarray(atol, dtype=float), y.shape).copy()
+    nxt = 1                                       # next output index
+    eps = 1e-12 * max(1.0, abs(t_final))
+    while nxt < len(t_out):
+        last = h >= t_final - t - eps
+        h_try = t_final - t if last else h
+        K[0] = k1
+        for s in range(1, 7):
+            rk_stage(y, h_try, _A7[s], K, s, ys)
+            K[s] = f(t + _C[s] * h_try, ys)
+        st.evaluations += 6
+        y_new = ys.copy()  # the stage-7 point is the 5th-order solution (FSAL)
+        err = rk_error(y, y_new, h_try, _E, K, rtol, atol_v)
+        if not np.isfinite(err):
+            err = 1e10
+        if err <= 1.0:
+            t_new = t_final if last else t + h_try
+            # dense output on (t, t_new]
+            if on_sample is not None and t_out[nxt] <= t_new + eps:
+                ydiff = y_new - y
+                bspl = h_try * K[0] - ydiff
+                r4 = ydiff - h_try * K[6] - bspl
+                r5 = h_try * (_D @ K)
+                while nxt < len(t_out) and t_out[nxt] <= t_new + eps:
+                    th = (float(t_out[nxt]) - t) / h_try
+                    th1 = 1.0 - th
+                    on_sample(nxt, float(t_out[nxt]),
+                              y + th * (ydiff + th1 * (bspl + th * (r4 + th1 * r5))))
+                    nxt += 1
+            t, y = t_new, y_new
+            k1 = K[6].copy()
+            st.steps += 1
+            if on_step is not None:
+                replaced = on_step(t, y)
+                if replaced is not None:
+                    y = replaced
+                    k1 = f(t, y)
+                    st.evaluations += 1
+            fac = min(5.0, max(0.2, 0.9 * err ** -0.2 if err > 1e-10 else 5.0))
+            h = h_try * fac
+        else:
+            st.rejected += 1
+            h = h_try * max(0.2, 0.9 * err ** -0.2)
+        h = min(h, max_step)
+        if h < min_step:
+            raise StepCollapse(f"step size fell to {h:.2e} s at t = {t:.6g} s")

@@ -162,15 +162,26 @@ def bracing_torque(B, a, A, fn_desired, p_vec):  # type: ignore[no-untyped-def]
 
 
 @njit(**_opts)
-def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, rd, drd, hand,  # type: ignore[no-untyped-def]
+def circle_target(center, ru, rv, omega, t):  # type: ignore[no-untyped-def]
+    """Eq. 26-27: r_d = c + cos(w t) rho u + sin(w t) rho v and its rate [m, m/s]."""
+    c, s = math.cos(omega * t), math.sin(omega * t)
+    rd = center + c * ru + s * rv
+    drd = (omega * c) * rv - (omega * s) * ru
+    return rd, drd
+
+
+@njit(**_opts)
+def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, target, t, hand,  # type: ignore[no-untyped-def]
                  J_hand, normals, unit_normals, offsets, P, K, width2, alpha, beta2, r, Js,
                  drift_vec, kp_proj, kd_proj, targets, fn_desired):
     """The whole right-hand side of a braced arm under the bracing controller (Eq. 1-25).
 
+    ``target`` (4, 3) holds the circle of Eq. 26-27: centre, rho u, rho v, (omega, 0, 0).
     Fills ``out`` with (dq, ddq, di/dt, v_j i_j, R i^2, (D + D_m) dq^2, friction loss,
     normal-force work) and returns (f_n, v, min eig A, min eig M_c P).
     """
     n = dq.shape[0]
+    rd, drd = circle_target(target[0], target[1], target[2], target[3, 0], t)   # Eq. 26-27
     rdot, C, Cdot, Cq, Jt_T, drift, slip, slip_dir = brace_kinematics(
         normals, unit_normals, offsets, width2, r, Js, drift_vec, dq)
     bias = nle + Dtot * dq
@@ -205,13 +216,14 @@ def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, rd, d
 
 
 @njit(**_opts)
-def free_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, rd, drd, hand,  # type: ignore[no-untyped-def]
+def free_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, target, t, hand,  # type: ignore[no-untyped-def]
                J_hand):
     """Right-hand side of the free arm under the Jacobian-transpose controller (Eq. 31).
 
     Fills ``out`` like :func:`braced_rates` (friction and normal work 0) and returns v.
     """
     n = dq.shape[0]
+    rd, drd = circle_target(target[0], target[1], target[2], target[3, 0], t)   # Eq. 26-27
     v = Kv * hand_torque(kp_h, kd_h, rd, drd, hand, J_hand @ dq, J_hand)   # Eq. 31
     tau = Km * i
     bias = nle + Dtot * dq
@@ -225,3 +237,28 @@ def free_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, rd, drd
     out[4 * n + 2] = 0.0
     out[4 * n + 3] = 0.0
     return v
+
+
+@njit(**_opts)
+def rk_stage(y, h, a_row, K, s, out):  # type: ignore[no-untyped-def]
+    """out = y + h sum_{j<s} a_row[j] K[j] (a Runge-Kutta stage point)."""
+    for c in range(y.shape[0]):
+        acc = 0.0
+        for j in range(s):
+            acc += a_row[j] * K[j, c]
+        out[c] = y[c] + h * acc
+
+
+@njit(**_opts)
+def rk_error(y, y_new, h, e_row, K, rtol, atol):  # type: ignore[no-untyped-def]
+    """RMS of the embedded error estimate h sum_j e_j K_j, scaled by atol + rtol max(|y|, |y_new|)."""
+    tot = 0.0
+    m = y.shape[0]
+    for c in range(m):
+        acc = 0.0
+        for j in range(K.shape[0]):
+            acc += e_row[j] * K[j, c]
+        sc = atol[c] + rtol * max(abs(y[c]), abs(y_new[c]))
+        x = h * acc / sc
+        tot += x * x
+    return math.sqrt(tot / m)

@@ -7,8 +7,11 @@ inertia J_m of Eq. 20 is carried as the model's ``armature`` so that ``crba`` re
 
 from __future__ import annotations
 
+import contextlib
 import io
-from collections.abc import Sequence
+import os
+import sys
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,19 +48,55 @@ def _frame_names(model: pin.Model) -> list[str]:
     return seen
 
 
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[None]:
+    """Silence what C++ libraries (urdfdom) write to file descriptor 2 while parsing."""
+    try:
+        fd = sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):  # no real stderr (captured): nothing to hide
+        yield
+        return
+    sys.stderr.flush()
+    saved = os.dup(fd)
+    try:
+        with open(os.devnull, "w") as null:
+            os.dup2(null.fileno(), fd)
+            yield
+    finally:
+        os.dup2(saved, fd)
+        os.close(saved)
+
+
 def check_urdf_inertias(xml: str, allow_zero: Sequence[str] = ()) -> None:
     """Reject physically impossible bodies that urdfdom and Pinocchio accept (pitfall 11).
 
     Every ``<inertial>`` must have a mass > 0 kg (``allow_zero`` links may have mass 0) and a
     positive semi-definite inertia tensor [kg·m^2] that satisfies the triangle inequality.
     """
+    import xml.etree.ElementTree as ET
+
     import yourdfpy  # read with the URDF object model: links, masses, tensors
 
     try:
-        urdf = yourdfpy.URDF.load(io.StringIO(xml), load_meshes=False, build_scene_graph=False,
-                                  build_collision_scene_graph=False, load_collision_meshes=False)
-    except Exception as exc:  # yourdfpy raises many types on bad XML
+        root = ET.fromstring(xml)
+    except ET.ParseError as exc:
+        raise InvalidURDF(f"robot: URDF does not parse: {exc}") from None
+    if root.tag != "robot":
+        raise InvalidURDF(f"robot: URDF does not parse: root element is <{root.tag}>, not <robot>")
+    try:
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            urdf = yourdfpy.URDF.load(io.BytesIO(xml.encode()), load_meshes=False,
+                                      build_scene_graph=False, load_collision_meshes=False,
+                                      build_collision_scene_graph=False)
+    except Exception as exc:  # yourdfpy raises many types on bad content
         raise InvalidURDF(f"robot: URDF does not parse: {str(exc).splitlines()[0]}") from None
+    links = set(urdf.link_map)
+    for jname, joint in urdf.joint_map.items():
+        for role, lname in (("parent", joint.parent), ("child", joint.child)):
+            if lname not in links:
+                raise InvalidURDF(
+                    f"robot: URDF does not parse: joint '{jname}' names {role} link "
+                    f"'{lname}', which does not exist")
     for name, link in urdf.link_map.items():
         inertial = link.inertial
         if inertial is None:
@@ -107,13 +146,14 @@ class RobotModel:
             xml = src.urdf_path.read_text()
         except OSError as exc:
             raise InvalidURDF(f"robot: cannot read {src.urdf_path}: {exc.strerror}") from None
+        pl_link = payload_frame or ""
+        check_urdf_inertias(xml, allow_zero=(pl_link,))   # before urdfdom, which prints
         try:
-            model = pin.buildModelFromXML(xml)
+            with _quiet_stderr():
+                model = pin.buildModelFromXML(xml)
         except (ValueError, RuntimeError) as exc:
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise InvalidURDF(f"robot: URDF '{src.name}' does not parse: {msg}") from None
-        pl_link = payload_frame or ""
-        check_urdf_inertias(xml, allow_zero=(pl_link,))
         self.visual_model: pin.GeometryModel | None = None
         if locked_joints:
             ids = []

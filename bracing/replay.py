@@ -546,9 +546,12 @@ def _layout(runs: Sequence[ReplayRun], frames: Sequence[ReplayFrames]) -> _Layou
     view = _unit(normal + up, "view") if abs(normal[2]) < 0.9 else _unit([0.0, -0.5, 1.0], "view")
     side = np.cross([0.0, 0.0, 1.0], view)
     side = side / np.linalg.norm(side) if np.linalg.norm(side) > 1e-9 else np.array([0.0, 1.0, 0.0])
-    clouds = [np.vstack([f.points, f.hand, _circle(r.target_center, r.target_normal,
-                                                   r.target_radius_m, 16)])
-              for r, f in zip(runs, frames, strict=True)]
+    clouds = []
+    for r, f in zip(runs, frames, strict=True):
+        label = _label_center(r, f)
+        clouds.append(np.vstack([f.points, f.hand, _circle(r.target_center, r.target_normal,
+                                                           r.target_radius_m, 16),
+                                 label + 0.31 * side + [0, 0, 0.1], label - 0.31 * side]))
     offsets, edge = [], 0.0
     for i, cloud in enumerate(clouds):
         s = cloud @ side
@@ -559,9 +562,9 @@ def _layout(runs: Sequence[ReplayRun], frames: Sequence[ReplayFrames]) -> _Layou
     lo, hi = every.min(axis=0), every.max(axis=0)
     target = (lo + hi) / 2.0
     width = float(np.ptp(every @ side))
-    height = float(np.ptp(every[:, 2])) + 0.3  # room for the labels
+    height = float(np.ptp(every[:, 2]))
     half_fov = math.radians(37.5)  # meshcat's default camera: 75° vertical field of view
-    distance = 0.6 * max(height, width / 1.5, 0.5) / math.tan(half_fov) + 0.5 * float(
+    distance = 0.62 * max(height, width / 1.5, 0.5) / math.tan(half_fov) + 0.5 * float(
         np.ptp(every @ view))
     return _Layout(view, side, offsets, target, distance)
 
@@ -643,9 +646,17 @@ def _draw_hand(vis: meshcat.Visualizer, anim: _Animation, fr: ReplayFrames, root
                    frames=np.array([0.0, b]))
 
 
+#: brace-force arrow: cone length [m], shaft radius [m]
+ARROW_HEAD_M, ARROW_SHAFT_R_M = 0.05, 0.01
+
+
 def _draw_braces(vis: meshcat.Visualizer, anim: _Animation, run: ReplayRun, fr: ReplayFrames,
                  root: str, arrow_m_per_n: float) -> None:
-    head_h, shaft_r, tiny = 0.04, 0.007, 1e-6
+    """Brace points, and the surface's force on the arm, f_n n, as an arrow whose tip is at
+    the brace point and whose tail is ``arrow_m_per_n`` · f_n behind it (inside the surface,
+    clear of the arm). In node ``brace_j`` local y is n; the tail is at y = -s, s the signed
+    arrow length [m]; the shaft runs from the tail to the cone, the cone ends at y = 0."""
+    head_h, tiny = ARROW_HEAD_M, 1e-6
     for j, (normal, _d) in enumerate(run.surfaces):
         node = vis[f"{root}/brace_{j}"]
         node.set_transform(_pose(_frame_with(normal, 1), fr.brace[0, j]))  # local y = n
@@ -655,46 +666,58 @@ def _draw_braces(vis: meshcat.Visualizer, anim: _Animation, run: ReplayRun, fr: 
             continue
         s = arrow_m_per_n * fr.fn[:, j]  # signed arrow length [m]
         sign = np.where(s < 0, -1.0, 1.0)
-        head = np.minimum(head_h, np.abs(s))
-        shaft = np.abs(s) - head
-        ones = np.ones_like(s)
-        shaft_scale = np.stack([ones, sign * np.maximum(shaft, tiny), ones], axis=1)
+        head = np.minimum(head_h, np.abs(s))  # the cone shrinks for short arrows
+        ones, zeros = np.ones_like(s), np.zeros_like(s)
+        shaft_pos = np.stack([zeros, -s, zeros], axis=1)
+        shaft_scale = np.stack([ones, sign * np.maximum(np.abs(s) - head, tiny), ones], axis=1)
         k = np.maximum(head / head_h, tiny)
+        head_pos = np.stack([zeros, -sign * head, zeros], axis=1)
         head_scale = np.stack([k, sign * k, k], axis=1)
-        head_pos = np.stack([0 * s, sign * shaft, 0 * s], axis=1)
         color = _material(0xF1C40F)
-        node["shaft"].set_transform(_pose(scale=shaft_scale[0]))
+        node["shaft"].set_transform(_pose(translation=shaft_pos[0], scale=shaft_scale[0]))
         node["shaft/geom"].set_transform(_pose(translation=(0.0, 0.5, 0.0)))
-        node["shaft/geom"].set_object(mg.Cylinder(1.0, radius=shaft_r), color)
+        node["shaft/geom"].set_object(mg.Cylinder(1.0, radius=ARROW_SHAFT_R_M), color)
         node["head"].set_transform(_pose(translation=head_pos[0], scale=head_scale[0]))
         node["head/geom"].set_transform(_pose(translation=(0.0, head_h / 2, 0.0)))
         node["head/geom"].set_object(mg.Cylinder(head_h, radiusTop=0.0,
-                                                 radiusBottom=2.5 * shaft_r), color)
-        anim.track(node["shaft"].path.lower(), "scale", "vector3", shaft_scale)
-        anim.track(node["head"].path.lower(), "position", "vector3", head_pos)
-        anim.track(node["head"].path.lower(), "scale", "vector3", head_scale)
+                                                 radiusBottom=2.5 * ARROW_SHAFT_R_M), color)
+        for part, prop, values in (("shaft", "position", shaft_pos),
+                                   ("shaft", "scale", shaft_scale),
+                                   ("head", "position", head_pos), ("head", "scale", head_scale)):
+            anim.track(node[part].path.lower(), prop, "vector3", values)
+
+
+def _label_center(run: ReplayRun, fr: ReplayFrames) -> np.ndarray:
+    """Where a run's label goes [m]: 0.2 m over the highest point of its arm and circle."""
+    ring_top = run.target_center[2] + run.target_radius_m
+    mid = fr.points.mean(axis=0)
+    return np.array([mid[0], mid[1], max(float(fr.points[:, 2].max()), ring_top) + 0.2])
 
 
 def _draw_static(vis: meshcat.Visualizer, run: ReplayRun, fr: ReplayFrames, root: str,
                  color: int, layout: _Layout) -> None:
-    plate_m, thick_m = 0.8, 0.004
+    thick_m = 0.004
     for j, (normal, d) in enumerate(run.surfaces):
-        p = fr.brace[:, j].mean(axis=0)
-        center = p - (float(normal @ p) - d) * normal - 0.5 * thick_m * normal
+        # a plate along the runs' side axis, past the brace point's travel by 0.3 m each way
+        u = layout.side - float(layout.side @ normal) * normal
+        u = u / np.linalg.norm(u) if np.linalg.norm(u) > 1e-6 else _frame_with(normal, 2)[:, 0]
+        w = np.cross(normal, u)
+        pts = fr.brace[:, j]
+        center = pts.mean(axis=0)
+        center = center - (float(normal @ center) - d + 0.5 * thick_m) * normal
+        size = [float(np.ptp(pts @ u)) + 0.6, max(0.3, float(np.ptp(pts @ w)) + 0.3), thick_m]
         surface = vis[f"{root}/surface_{j}"]
-        surface.set_object(mg.Box([plate_m, plate_m, thick_m]), _material(0x8D6E63, 0.6))
-        surface.set_transform(_pose(_frame_with(normal, 2), center))
+        surface.set_object(mg.Box(size), _material(0x8D6E63, 0.6))
+        surface.set_transform(_pose(np.stack([u, w, normal], axis=1), center))
     ring = _circle(run.target_center, run.target_normal, run.target_radius_m)
     vis[f"{root}/target"].set_object(mg.LineLoop(mg.PointsGeometry(ring.T.astype(np.float32)),
                                                  mg.LineBasicMaterial(color=0x27AE60)))
-    top = float(max(fr.points[:, 2].max(), ring[:, 2].max())) + 0.2
-    mid = fr.points.mean(axis=0)
     z = layout.view  # the label faces the camera, its local y up
     y = np.array([0.0, 0.0, 1.0]) - z[2] * z
     y = y / np.linalg.norm(y) if np.linalg.norm(y) > 1e-6 else np.cross(z, layout.side)
     R = np.stack([np.cross(y, z), y, z], axis=1)
     label = vis[f"{root}/label"]
-    label.set_transform(_pose(R, (mid[0], mid[1], top)))
+    label.set_transform(_pose(R, _label_center(run, fr)))
     label["plate"].set_transform(_pose(translation=(0.0, 0.0, -0.002)))
     label["plate"].set_object(mg.Box([0.62, 0.12, 0.002]),
                               _material(color, 0.35, mg.MeshBasicMaterial))
@@ -910,6 +933,7 @@ def serve(runs: Any, fps: float = DEFAULT_FPS, *, vis: meshcat.Visualizer | None
 
 
 __all__ = [
+    "ARROW_HEAD_M",
     "ARROW_M_PER_N",
     "DEFAULT_FPS",
     "ReplayError",

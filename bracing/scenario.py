@@ -25,6 +25,9 @@ SCENARIO_DIR = Path(__file__).resolve().parent.parent / "scenarios"
 
 Vec = tuple[float, ...]
 
+#: the most output samples one run may record (memory: ~200 bytes per sample and joint)
+MAX_SAMPLES = 1_000_000
+
 
 @dataclass(frozen=True)
 class Brace:
@@ -146,6 +149,20 @@ class Numerics:
     painleve_ratio: float = 1e-3
     energy_start_s: float = 3.0
 
+    def __post_init__(self) -> None:
+        positive = ("rtol", "atol", "max_step_s", "slip_width_mps")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ScenarioError(f"numerics.{name}: must be > 0, got {getattr(self, name)}")
+        if self.rtol >= 1:
+            raise ScenarioError(f"numerics.rtol: must be < 1, got {self.rtol}")
+        for name in ("baumgarte_alpha", "baumgarte_beta", "energy_start_s"):
+            if getattr(self, name) < 0:
+                raise ScenarioError(f"numerics.{name}: must be >= 0, got {getattr(self, name)}")
+        if not 0 < self.painleve_ratio < 1:
+            raise ScenarioError(
+                f"numerics.painleve_ratio: must be in (0, 1), got {self.painleve_ratio}")
+
 
 @dataclass(frozen=True)
 class Scenario:
@@ -195,6 +212,11 @@ class Scenario:
         if not 0 < self.output_dt_s <= self.duration_s:
             raise ScenarioError(
                 f"output_dt_s: must be in (0, duration_s], got {self.output_dt_s}")
+        if self.duration_s / self.output_dt_s > MAX_SAMPLES:
+            raise ScenarioError(
+                f"duration_s: {self.duration_s} s at output_dt_s = {self.output_dt_s} s makes "
+                f"{self.duration_s / self.output_dt_s:.3g} samples; at most {MAX_SAMPLES:.0e} "
+                "(raise output_dt_s)")
         if self.payload_kg < 0:
             raise ScenarioError(f"payload_kg: must be >= 0 kg, got {self.payload_kg}")
 

@@ -135,6 +135,8 @@ class Simulation:
         self.target = CircleTarget(tuple(center), sc.target.radius_m, sc.target.period_s,  # type: ignore[arg-type]
                                    tuple(u), tuple(v))  # type: ignore[arg-type]
         self.hand_task = HandTask(self.target, PDGains(sc.hand.kp, sc.hand.kd), self.hand_axes)
+        self._circle = np.array([self.target._c, self.target._ru, self.target._rv,
+                                 [self.target.omega, 0.0, 0.0]])   # for the compiled kernel
         # brace points (Eq. 2-13)
         surfaces = []
         for k, b in enumerate(sc.braces):
@@ -354,11 +356,11 @@ class Simulation:
         hid = self.robot.hand_fid
         hand = pin.updateFramePlacement(model, data, hid).translation
         J_hand = pin.getFrameJacobian(model, data, hid, LWA)[:3]
-        rd, drd = self.target.position(t)
         task = self.hand_task
         if not active:
             v = kernel.free_rates(out, Minv, data.nle, dq, i, drv.D_total, drv.Km, drv.R,
-                                  drv.inv_L, drv.Kv, task._kp, task._kd, rd, drd, hand, J_hand)
+                                  drv.inv_L, drv.Kv, task._kp, task._kd, self._circle, t, hand,
+                                  J_hand)
             return _NO_FORCE, v
         assert isinstance(ctrl, BracingController) and dyn.constraint is not None
         cons = dyn.constraint
@@ -372,7 +374,7 @@ class Simulation:
             acc[k] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear
         fn, v, a_min, r_min = kernel.braced_rates(
             out, Minv, data.nle, dq, i, drv.D_total, drv.Km, drv.R, drv.inv_L, drv.Kv,
-            task._kp, task._kd, rd, drd, hand, J_hand, cons.normals, cons.unit_normals,
+            task._kp, task._kd, self._circle, t, hand, J_hand, cons.normals, cons.unit_normals,
             cons.offsets, cons.P, cons.K, cons.width2, dyn.alpha, dyn.beta2, r, Js, acc,
             ctrl._kp_proj, ctrl._kd_proj, ctrl.brace_targets, ctrl.fn_desired)
         dyn.check_margin(a_min, r_min)

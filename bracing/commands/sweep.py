@@ -19,7 +19,6 @@ from bracing.sweep import (
     PAPER_CENTERS_M,
     PAPER_PAYLOADS_KG,
     PAPER_YD2_M,
-    SweepError,
     SweepInterrupted,
     grid,
     optimum_table,
@@ -29,8 +28,6 @@ from bracing.sweep import (
     run_sweep,
 )
 
-#: The result fields of ``evaluate_point``: energies [J], RMS hand error [m], mean f_n [N].
-FIELDS = ("E_star_J", "E_total_J", "rms_hand_error_m", "mean_fn_N")
 DEFAULT_SCENARIO = "fig16_base"
 
 
@@ -160,14 +157,11 @@ def run(args: argparse.Namespace) -> int:
     overrides = _overrides(args.overrides)
     points = grid(yd2, centers, payloads)
 
-    try:
-        from bracing.experiments.optimum import evaluate_point
-    except ModuleNotFoundError as exc:
-        if exc.name not in ("bracing.experiments.optimum", "bracing.experiments"):
-            raise
-        raise SweepError(
-            "the point function bracing.experiments.optimum.evaluate_point is not installed"
-        ) from None
+    from bracing.experiments import optimum
+
+    # a bad --scenario or --set fails here, once, not as an error row per point
+    optimum.check_sweep_inputs(points[0], args.scenario, overrides)
+    FIELDS, evaluate_point = optimum.FIELDS, optimum.evaluate_point
 
     try:
         rows = run_sweep(

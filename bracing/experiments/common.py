@@ -1,0 +1,66 @@
+"""Running many scenarios: in this process or in parallel processes, with progress."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import sys
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+
+from bracing.scenario import Scenario
+from bracing.simulate import SimulationResult, simulate
+
+
+def default_workers() -> int:
+    """Worker processes to use: every core of this machine."""
+    return max(1, os.cpu_count() or 1)
+
+
+def _run(scenario: Scenario) -> SimulationResult:
+    return simulate(scenario)
+
+
+def run_scenarios(
+    scenarios: Sequence[Scenario],
+    workers: int | None = None,
+    label: str = "runs",
+    progress: bool = True,
+    on_done: Callable[[int, SimulationResult], None] | None = None,
+) -> list[SimulationResult]:
+    """Simulate every scenario; results in input order.
+
+    Args:
+        scenarios: the scenarios.
+        workers: processes (1 runs here, in order); default every core.
+        label: what the progress bar calls them.
+        progress: draw a progress bar on stderr.
+        on_done: called with (index, result) as each run finishes.
+    """
+    from tqdm import tqdm
+
+    workers = default_workers() if workers is None else workers
+    out: list[SimulationResult | None] = [None] * len(scenarios)
+    bar = tqdm(total=len(scenarios), desc=label, unit="run", file=sys.stderr,
+               disable=not progress, leave=False)
+    try:
+        if workers <= 1 or len(scenarios) <= 1:
+            for k, sc in enumerate(scenarios):
+                out[k] = _run(sc)
+                if on_done:
+                    on_done(k, out[k])  # type: ignore[arg-type]
+                bar.update()
+        else:
+            # forkserver: children start clean (no inherited threads or meshcat servers)
+            ctx = mp.get_context("forkserver")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futs = {pool.submit(_run, sc): k for k, sc in enumerate(scenarios)}
+                for fut in as_completed(futs):
+                    k = futs[fut]
+                    out[k] = fut.result()
+                    if on_done:
+                        on_done(k, out[k])  # type: ignore[arg-type]
+                    bar.update()
+    finally:
+        bar.close()
+    return [r for r in out if r is not None]

@@ -1,0 +1,85 @@
+"""Bracing-position optimisation, Fig. 14-22 (Sec. 4.6): E*(T) of Eq. 34-35 over the brace
+position y_d2 = y_2(0), the circle centres A, B, C (Eq. 36) and the payload M.
+
+A point that cannot run is kept with its reason: the circle out of reach of links 3-4 from the
+elbow, links 1-2 lying flat on the floor (y_d2 at their full reach), a Painlevé stop, a lift-off
+or a diverging run.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from bracing.errors import BracingError
+from bracing.ik import chain_reach
+from bracing.metrics import energy_between, hand_error
+from bracing.scenario import load_scenario
+from bracing.simulate import Simulation
+
+if TYPE_CHECKING:
+    from bracing.sweep import SweepPoint
+
+#: result fields of :func:`evaluate_point`
+FIELDS = ("E_star_J", "E_total_J", "rms_hand_error_m", "mean_fn_N", "wall_time_s")
+#: centres of Eq. 36
+CENTERS = {"A": (0.8, 0.5), "B": (0.9, 0.5), "C": (1.0, 0.5)}
+#: Sec. 4.6: optimal S = y_c - y_d2 and minimum E* per payload (case A), optimal y_d2 at 0 kg
+PAPER = {
+    "payload_kg": [0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2],
+    "S_opt_m": [0.40, 0.35, 0.30, 0.25, 0.20, 0.15, 0.15],
+    "E_min_J": [800.0, 1100.0, 1600.0, 2000.0, 2500.0, 3100.0, 3800.0],
+    "yd2_opt_0kg_m": {"A": 0.4, "B": 0.5, "C": 0.6},
+    "E_range_A_J": {0.0: 2500.0, 1.2: 12500.0},
+}
+
+
+def point_overrides(point: SweepPoint) -> list[str]:
+    """The scenario overrides that make a sweep point."""
+    y, (yc, zc), m = point.yd2_m, point.center_m, point.payload_kg
+    return [f"braces.0.initial_m=[{y},0.0]", f"braces.0.target_m=[{y},0.0]",
+            f"target.center_m=[{yc},{zc}]", f"hand.initial_m=[{yc},{zc}]", f"payload_kg={m}"]
+
+
+def check_sweep_inputs(point: SweepPoint, scenario: str = "fig16_base",
+                       overrides: tuple[str, ...] = ()) -> None:
+    """Fail once, before a sweep starts, on a bad scenario or override (not once per point)."""
+    load_scenario(scenario, [*point_overrides(point), *overrides])
+
+
+def evaluate_point(point: SweepPoint, scenario: str = "fig16_base",
+                   overrides: tuple[str, ...] = ()) -> dict[str, Any]:
+    """Simulate one sweep point and return E*(T) and friends, or a status with the reason."""
+    empty: dict[str, Any] = dict.fromkeys(FIELDS)
+    try:
+        sc = load_scenario(scenario, [*point_overrides(point), *overrides])
+        sim = Simulation(sc)
+    except BracingError as exc:
+        return {**empty, "status": "unreachable", "reason": str(exc)}
+    robot = sim.robot
+    elbow = sim.world_point(sc.braces[0].initial_m, "braces.0.initial_m")
+    base_reach = chain_reach(robot, None, robot.brace_fids[0])
+    if np.linalg.norm(elbow - sim._plane_origin) >= base_reach - 1e-9:
+        return {**empty, "status": "flat",
+                "reason": f"links 1-2 lie flat on the floor: y_d2 = {point.yd2_m} m is their "
+                          f"full reach {base_reach:.3f} m (link 1 would rest on the floor)"}
+    reach = chain_reach(robot, robot.brace_fids[0], robot.hand_fid)
+    far = float(np.linalg.norm(np.asarray(sim.target.center_m) - elbow)) + sim.target.radius_m
+    if far > reach + 1e-9:
+        return {**empty, "status": "unreachable",
+                "reason": f"the circle is out of reach of links 3-4: its far side is {far:.3f} m "
+                          f"from the elbow, the links reach {reach:.3f} m"}
+    res = sim.run()
+    if res.stop_reason:
+        return {**empty, "status": res.stop_reason, "reason": res.stop_message,
+                "wall_time_s": res.wall_time_s}
+    e = hand_error(res)
+    return {
+        "E_star_J": energy_between(res, sc.numerics.energy_start_s),
+        "E_total_J": float(res.energy_in[-1].sum()),
+        "rms_hand_error_m": float(np.sqrt(np.mean(e * e))),
+        "mean_fn_N": float(np.mean(res.fn[:, 0])),
+        "wall_time_s": res.wall_time_s,
+        "status": "ok", "reason": "",
+    }

@@ -1,0 +1,195 @@
+"""Every experiment of the paper's Sec. 4, one call: figures, ``results.json`` and a report that
+sets each number the paper quotes beside ours."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from bracing.experiments.energy import EnergyExperiment, run_energy
+from bracing.experiments.optimum import CENTERS, FIELDS, evaluate_point
+from bracing.experiments.tracking import STARTS, TrackingExperiment, run_tracking
+from bracing.io import atomic_dir
+
+
+@dataclass(frozen=True)
+class ReproduceSettings:
+    """How much to run.
+
+    Attributes:
+        quick: reduced settings (for tests and notebooks).
+        starts: indices (0-based) of the Fig. 7 starts to run.
+        tracking_duration_s: length of the tracking runs [s].
+        yd2_values: brace positions of the sweep [m].
+        centers: circle centres of the sweep [m].
+        payloads: payload masses of the sweep [kg].
+        sweep_duration_s: T of E*(T) [s].
+        workers: processes (None: every core).
+    """
+
+    quick: bool
+    starts: tuple[int, ...]
+    tracking_duration_s: float
+    yd2_values: tuple[float, ...]
+    centers: tuple[tuple[float, float], ...]
+    payloads: tuple[float, ...]
+    sweep_duration_s: float
+    workers: int | None = None
+
+    @classmethod
+    def full(cls, workers: int | None = None) -> ReproduceSettings:
+        return cls(False, tuple(range(9)), 30.0,
+                   tuple(round(0.20 + 0.05 * k, 2) for k in range(17)),
+                   tuple(CENTERS.values()), tuple(round(0.2 * k, 1) for k in range(7)), 30.0,
+                   workers)
+
+    @classmethod
+    def quick_settings(cls, workers: int | None = None) -> ReproduceSettings:
+        return cls(True, (0, 1, 4), 10.0, (0.3, 0.4, 0.5, 0.6, 0.7, 0.8), (CENTERS["A"],),
+                   (0.0, 0.6, 1.2), 15.0, workers)
+
+
+def _stage(msg: str) -> None:
+    sys.stderr.write(f"[bracing reproduce] {msg}\n")
+    sys.stderr.flush()
+
+
+def run_sweep_stage(settings: ReproduceSettings, store: Path, progress: bool) -> list[dict]:
+    from bracing.sweep import grid, run_sweep
+
+    points = grid(settings.yd2_values, settings.centers, settings.payloads)
+    overrides = (f"duration_s={settings.sweep_duration_s}",)
+    return run_sweep(points, evaluate_point, store, workers=settings.workers,
+                     fields=FIELDS, progress=progress,
+                     extra_args={"scenario": "fig16_base", "overrides": overrides})
+
+
+def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool = True
+              ) -> dict[str, Any]:
+    """Run everything and write figures, ``results.json`` and ``report.md`` into ``out_dir``.
+
+    The sweep store (``sweep.csv``) is kept next to ``out_dir`` while running so that an
+    interrupted reproduction resumes its sweep; the folder itself appears only when complete.
+    """
+    from bracing import plots
+    from bracing.report import write_report
+    from bracing.sweep import optimum_table
+
+    out = Path(out_dir)
+    t_all = time.perf_counter()
+    timings: dict[str, float] = {}
+    store = out.resolve().parent / f".{out.name}.sweep-{'quick' if settings.quick else 'full'}.csv"
+    with atomic_dir(out) as tmp:
+        figs: dict[str, str] = {}
+
+        def fig(name: str, fn: Any, *args: Any) -> None:
+            path = tmp / f"{name}.png"
+            fn(*args, path)
+            figs[name] = path.name
+
+        _stage("energy, Fig. 3-6: braced and free 30 s runs")
+        t0 = time.perf_counter()
+        en: EnergyExperiment = run_energy(workers=settings.workers, progress=progress)
+        timings["energy_s"] = time.perf_counter() - t0
+        fig("fig03_hand", plots.fig03_hand, en)
+        fig("fig04_energy", plots.fig04_energy, en)
+        fig("fig05_motor_free", plots.fig05_06_motor, en.free, "Fig. 5: free arm")
+        fig("fig06_motor_braced", plots.fig05_06_motor, en.braced, "Fig. 6: elbow braced")
+
+        starts = tuple(STARTS[k] for k in settings.starts)
+        _stage(f"tracking, Fig. 7-13: {len(starts)} starts x (braced + 3 free gain sets)")
+        t0 = time.perf_counter()
+        tr: TrackingExperiment = run_tracking(
+            starts, (f"duration_s={settings.tracking_duration_s}",), settings.workers, progress)
+        timings["tracking_s"] = time.perf_counter() - t0
+        fig("fig07_starts", plots.fig07_starts, tr)
+        fig("fig08_tracking_braced", plots.fig08_09_tracking, tr, "braced")
+        for key in ("a", "b", "c"):
+            fig(f"fig09_tracking_free_{key}", plots.fig08_09_tracking, tr, f"free_{key}")
+        fig("fig10_configurations", plots.fig10_configurations, tr)
+        fig("fig11_13_convergence", plots.fig11_13_convergence, tr)
+
+        n_pts = len(settings.yd2_values) * len(settings.centers) * len(settings.payloads)
+        _stage(f"bracing-position optimisation, Fig. 14-22: {n_pts} runs")
+        t0 = time.perf_counter()
+        rows = run_sweep_stage(settings, store, progress)
+        timings["sweep_s"] = time.perf_counter() - t0
+        table = optimum_table(rows)
+        fig("fig14_15_setup", plots.fig14_15_setup)
+        for k, m in enumerate(settings.payloads):
+            fig(f"fig{16 + int(round(m / 0.2)) if not settings.quick else 16 + k}_energy_M{m:.1f}",
+                plots.fig16_22_energy, rows, m)
+        fig("optimum_summary", plots.optimum_summary, table)
+
+        replay_name = None
+        try:
+            replay_name = _write_replay(tmp, tr)
+        except ImportError as exc:  # the replay module is optional for the numbers
+            _stage(f"replay skipped: {exc}")
+        timings["total_s"] = time.perf_counter() - t_all
+        results: dict[str, Any] = {
+            "energy": en.results(),
+            "convergence": tr.convergence_rows(),
+            "sweep": table,
+            "sweep_grid": rows,
+            "settings": {
+                "quick": settings.quick,
+                "starts": [list(s) for s in starts],
+                "tracking_duration_s": settings.tracking_duration_s,
+                "sweep_duration_s": settings.sweep_duration_s,
+                "yd2_values_m": list(settings.yd2_values),
+                "centers_m": [list(c) for c in settings.centers],
+                "payloads_kg": list(settings.payloads),
+                "wall_times_s": timings,
+            },
+            "assumptions": _assumptions(),
+        }
+        (tmp / "results.json").write_text(json.dumps(_jsonable(results), indent=2) + "\n")
+        write_report(results, figs, tmp, replay_name)
+    store.unlink(missing_ok=True)
+    _stage(f"done in {timings['total_s']:.1f} s: {out / 'report.md'}")
+    return results
+
+
+def _write_replay(folder: Path, tr: TrackingExperiment) -> str | None:
+    """Side-by-side meshcat replay of start 1, braced and free (gain set c)."""
+    from bracing.replay import as_replay_run, write_html
+
+    runs = [as_replay_run(tr.runs["braced"][0], label="braced (start 1)"),
+            as_replay_run(tr.runs["free_c"][0], label="free, gains (c)")]
+    name = "replay_start1.html"
+    write_html(runs, folder / name)
+    return name
+
+
+def _assumptions() -> dict[str, Any]:
+    from bracing.scenario import load_scenario
+
+    sc = load_scenario("fig4_braced")
+    return {
+        "friction_K": sc.braces[0].friction_K,
+        "Km": "k * Kt", "Jm": "k^2 * Im", "Dm": "k^2 * dm", "Kv": "R / Km",
+        "E_star_T_s": 30.0, "E_star_start_s": sc.numerics.energy_start_s,
+        "slip_width_mps": sc.numerics.slip_width_mps,
+        "baumgarte": [sc.numerics.baumgarte_alpha, sc.numerics.baumgarte_beta],
+        "payload": "point mass at the hand",
+        "doc": "docs/assumptions.md",
+    }
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj

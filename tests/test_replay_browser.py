@@ -1,0 +1,194 @@
+"""The replay in a real browser: headless Debian chromium driven by Playwright.
+
+Both the static HTML (opened from file://, network blocked) and the live meshcat server are
+paused, seeked to several times, and the scene graph is read back: the hand marker, the payload
+visual and the brace arrow must be where forward kinematics puts them, to 1e-5 m (z-up
+``object.position`` under /meshcat, see the library notes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_replay import fn_trajectory, planar_points, write_output_dir
+
+from bracing.replay import (
+    ARROW_HEAD_M,
+    ARROW_M_PER_N,
+    ReplayRun,
+    resample,
+    root_names,
+    serve,
+    start_server,
+    stop_server,
+    write_html,
+)
+
+CHROMIUM = Path("/usr/bin/chromium")
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+FPS = 30.0
+TIMES_S = (0.0, 0.5, 1.0, 2.0, 3.0)  # frame times: seek lands exactly on a key
+TOL_M = 1e-5
+
+pytestmark = [
+    pytest.mark.browser,
+    pytest.mark.skipif(
+        not CHROMIUM.is_file(), reason=f"{CHROMIUM} is missing (apt-get install -y chromium)"
+    ),
+]
+sync_api = pytest.importorskip(
+    "playwright.sync_api",
+    reason="playwright is not installed (pip install playwright; no browser download needed)",
+)
+
+READ_SCENE = """([roots, times, head_m]) => {
+  const node = (names) => {
+    let n = viewer.scene_tree;
+    for (const k of names) {
+      n = n.children[k];
+      if (n === undefined) throw new Error('no scene node ' + names.join('/'));
+    }
+    return n.object;
+  };
+  const xyz = (v) => [v.x, v.y, v.z];
+  const out = [];
+  for (const t of times) {
+    viewer.animator.seek(t);
+    const row = {};
+    for (const r of roots) {
+      const pieces = node(['meshcat', r, 'hand_path']).children;  // three.js groups
+      const arrow = viewer.scene_tree.children.meshcat.children[r].children.brace_0.children;
+      row[r] = {
+        hand: xyz(node(['meshcat', r, 'hand_marker']).position),
+        payload: xyz(node(['meshcat', r, 'arm', 'visuals', 'payload_0']).position),
+        brace: xyz(node(['meshcat', r, 'brace_0']).position),
+        tail: arrow.shaft ? arrow.shaft.object.position.y : null,  // along n, from the point
+        shaft: arrow.shaft ? arrow.shaft.object.scale.y : null,
+        tip: arrow.head ? arrow.head.object.position.y + head_m * arrow.head.object.scale.y : null,
+        shown: pieces.filter((p) => p.visible).length,
+        pieces: pieces.length,
+      };
+    }
+    out.push(row);
+  }
+  return out;
+}"""
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> list[ReplayRun]:
+    """A braced run and a different free twin, 3 s at 100 Hz."""
+    braced, free = tmp_path_factory.mktemp("braced"), tmp_path_factory.mktemp("free")
+    write_output_dir(braced)
+    write_output_dir(free, mode="free", phase=0.8)
+    return [ReplayRun.from_output_dir(braced), ReplayRun.from_output_dir(free)]
+
+
+@pytest.fixture(scope="module")
+def browser() -> Iterator[object]:
+    with sync_api.sync_playwright() as p:
+        b = p.chromium.launch(executable_path=str(CHROMIUM), headless=True, args=ARGS)
+        try:
+            yield b
+        finally:
+            b.close()
+
+
+@pytest.fixture(scope="session")
+def live_vis() -> Iterator[object]:
+    """One meshcat server for the whole session (library notes, pitfall 16); stopped at the end."""
+    vis = start_server()
+    try:
+        yield vis
+    finally:
+        stop_server(vis)
+
+
+def open_page(browser, url: str, block_network: bool):
+    page = browser.new_page(viewport={"width": 900, "height": 650})
+    errors: list[str] = []
+    requests: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    if block_network:
+
+        def route(r):
+            requests.append(r.request.url)
+            r.abort()
+
+        page.route("http*://**/*", route)
+    page.goto(url)
+    page.wait_for_function(
+        "() => window.viewer && viewer.animator.actions.length > 0", timeout=30_000
+    )
+    page.evaluate("viewer.animator.pause()")
+    return page, errors, requests
+
+
+def check_scene(page, runs: list[ReplayRun], shots: Path, tag: str) -> None:
+    roots = root_names(runs)
+    rows = page.evaluate(READ_SCENE, [roots, list(TIMES_S), ARROW_HEAD_M])
+    for run, root in zip(runs, roots, strict=True):
+        tf, qf, _ = resample(run, FPS)
+        # independent reference: q interpolated from the CSV samples, analytic planar FK
+        q_ref = np.stack([np.interp(tf, run.t, c) for c in run.q.T], axis=1)
+        assert np.array_equal(q_ref, qf)
+        hand_ref, elbow_ref = planar_points(q_ref, 4), planar_points(q_ref, 2)
+        for t, row in zip(TIMES_S, rows, strict=True):
+            k = round(t * FPS)
+            got = row[root]
+            assert np.abs(np.subtract(got["hand"], hand_ref[k])).max() < TOL_M, (root, t, got)
+            assert np.abs(np.subtract(got["payload"], hand_ref[k])).max() < TOL_M, (root, t)
+            assert np.abs(np.subtract(got["brace"], elbow_ref[k])).max() < TOL_M, (root, t)
+            # the path so far: pieces of 3 frames, each shown once the hand has passed its end
+            ends = np.minimum(3 * np.arange(1, 31), len(tf) - 1)
+            lo, hi = int(np.sum(ends < k)), int(np.sum(ends <= k))  # a key at t: either side
+            assert got["pieces"] == 30 and lo <= got["shown"] <= hi, (root, t, got)
+            if run.fn.shape[1]:
+                # the arrow ends at the brace point and is 0.01 m/N · f_n long (f_n > 10 N here)
+                arrow_m = ARROW_M_PER_N * fn_trajectory(np.array([tf[k]]))[0]
+                assert abs(got["tip"]) < TOL_M, (root, t, got)
+                assert abs(got["tail"] + arrow_m) < TOL_M, (root, t, got)
+                assert abs(got["shaft"] - (arrow_m - ARROW_HEAD_M)) < TOL_M, (root, t, got)
+            else:
+                assert got["shaft"] is None
+    page.evaluate("viewer.animator.seek(1.0)")
+    page.wait_for_timeout(300)
+    shots.mkdir(parents=True, exist_ok=True)
+    page.screenshot(path=str(shots / f"{tag}_t1.png"))
+    assert (shots / f"{tag}_t1.png").stat().st_size > 10_000
+
+
+def test_static_html_replays_from_file_without_network(browser, runs, tmp_path: Path) -> None:
+    html = write_html(runs, tmp_path / "replay.html", FPS)
+    page, errors, requests = open_page(browser, html.resolve().as_uri(), block_network=True)
+    try:
+        duration = page.evaluate("viewer.animator.duration")
+        assert duration == pytest.approx(3.0, abs=1e-6)
+        assert page.evaluate("viewer.animator.time_scrubber !== null")  # the time slider
+        check_scene(page, runs, tmp_path / "shots", "static")
+        assert not errors, errors
+        assert not requests, requests
+    finally:
+        page.close()
+
+
+def test_live_server_replays_the_same_scene(browser, runs, live_vis, tmp_path: Path) -> None:
+    serve(runs, FPS, vis=live_vis)
+    url = live_vis.url()
+    assert url.startswith("http://127.0.0.1:")
+    page, errors, _ = open_page(browser, url, block_network=False)
+    try:
+        check_scene(page, runs, tmp_path / "shots", "live")
+        assert not errors, errors
+    finally:
+        page.close()

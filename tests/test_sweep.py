@@ -1,0 +1,655 @@
+"""The sweep engine: grids, range parsing, the resumable store, both executors, the CLI.
+
+The point functions live in ``tests/sweep_points.py``. This directory is put on ``sys.path``
+below, before anything starts a worker: spawned pool workers receive the parent's ``sys.path``
+(multiprocessing's spawn preparation data), so they import ``sweep_points`` by name, exactly as
+they import ``bracing.experiments.optimum`` in production. The Dask test uses an in-process
+cluster (threads) talking TCP, so tasks are still serialised over the wire but no worker
+interpreter has to start. Subprocess tests pass the same paths explicitly.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import psutil
+import pytest
+
+TESTS_DIR = Path(__file__).resolve().parent
+REPO_DIR = TESTS_DIR.parent
+if str(TESTS_DIR) not in sys.path:
+    sys.path.insert(0, str(TESTS_DIR))
+
+import sweep_points  # noqa: E402
+
+from bracing.cli import main  # noqa: E402
+from bracing.errors import BracingError, InvalidParameter  # noqa: E402
+from bracing.sweep import (  # noqa: E402
+    BASE_COLUMNS,
+    ResultStore,
+    SweepError,
+    SweepPoint,
+    grid,
+    optimum_table,
+    paper_grid,
+    parse_centers,
+    parse_scheduler,
+    parse_values,
+    read_results,
+    run_sweep,
+)
+
+FIELDS = sweep_points.FIELDS
+
+
+def small_grid() -> list[SweepPoint]:
+    """4 x 2 x 3 = 24 points; yd2 = 0.9 is beyond centre (0.8, 0.5), hence "unreachable"."""
+    return grid((0.3, 0.5, 0.7, 0.9), ((0.8, 0.5), (1.0, 0.5)), (0.0, 0.2, 0.4))
+
+
+def log_counts(path: Path) -> Counter[str]:
+    return Counter(path.read_text().splitlines()) if path.exists() else Counter()
+
+
+def file_keys(path: Path) -> list[str]:
+    return [row["key"] for row in read_results(path)]
+
+
+def children_of(pid: int) -> list[psutil.Process]:
+    try:
+        return psutil.Process(pid).children(recursive=True)
+    except psutil.NoSuchProcess:
+        return []
+
+
+def wait_for_rows(path: Path, n: int, proc: subprocess.Popen[bytes], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if path.exists() and path.read_bytes().count(b"\n") >= n + 1:  # + header
+            return
+        if proc.poll() is not None:
+            pytest.fail(f"the sweep ended (rc {proc.returncode}) before writing {n} rows")
+        time.sleep(0.02)
+    pytest.fail(f"no {n} rows in {path} after {timeout_s} s")
+
+
+# ------------------------------------------------------------------------------------------
+# Points, grids, parsing
+
+
+def test_paper_grid_has_the_papers_357_points_in_grid_order() -> None:
+    points = paper_grid()
+    assert len(points) == 357
+    assert len({p.key for p in points}) == 357
+    yd2 = sorted({p.yd2_m for p in points})
+    assert yd2 == [round(0.2 + 0.05 * i, 12) for i in range(17)]
+    assert yd2[0] == 0.2 and yd2[-1] == 1.0
+    assert sorted({p.payload_kg for p in points}) == [0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2]
+    assert [p.center_m for p in points[::119]] == [(0.8, 0.5), (0.9, 0.5), (1.0, 0.5)]
+    # innermost axis: brace position; then payload; then centre
+    assert [p.yd2_m for p in points[:3]] == [0.2, 0.25, 0.3]
+    assert points[17] == SweepPoint(0.2, (0.8, 0.5), 0.2)
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ("0.2:1.0:0.05", tuple(round(0.2 + 0.05 * i, 12) for i in range(17))),
+        ("0:1.2:0.2", (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2)),
+        ("0.1:0.3:0.1", (0.1, 0.2, 0.3)),  # 0.1 + 2 * 0.1 = 0.30000000000000004
+        ("0:1:0.3", (0.0, 0.3, 0.6, 0.9)),  # a stop off the grid is not added
+        ("0.5:0.5:0.1", (0.5,)),
+        (" 0.2, 0.4 ", (0.2, 0.4)),
+        ("0.7", (0.7,)),
+    ],
+)
+def test_parse_values(text: str, expected: tuple[float, ...]) -> None:
+    assert parse_values(text, name="--yd2") == expected
+
+
+@pytest.mark.parametrize(
+    ("text", "minimum", "message"),
+    [
+        ("0.2:abc:0.05", None, "--yd2: stop 'abc' is not a number"),
+        ("0.2:1.0", None, "--yd2: '0.2:1.0' is not a range; expected START:STOP:STEP"),
+        ("0.2:1.0:0", None, "--yd2: the step must be > 0"),
+        ("1.0:0.2:0.05", None, "--yd2: the stop 0.2 is below the start 1"),
+        ("0:1e9:1e-3", None, "at most 100000 are allowed"),
+        ("0.2,,0.4", None, "--yd2: '0.2,,0.4' has an empty item"),
+        ("0.2,0.2", None, "repeats a value"),
+        ("", None, "--yd2: empty value"),
+        ("nan", None, "--yd2: value must be finite"),
+        ("0:0.4:0.2,-0.2", 0.0, "is not a number"),
+        ("-0.2,0.4", 0.0, "--yd2: values must be >= 0, got -0.2"),
+    ],
+)
+def test_parse_values_rejects_bad_input(text: str, minimum: float | None, message: str) -> None:
+    with pytest.raises(InvalidParameter) as info:
+        parse_values(text, name="--yd2", minimum=minimum)
+    assert message in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_parse_centers_and_scheduler() -> None:
+    assert parse_centers("0.8,0.5;0.9,0.5") == ((0.8, 0.5), (0.9, 0.5))
+    for bad, message in [
+        ("0.8,0.5;", "has an empty centre"),
+        ("0.8;0.9,0.5", "'0.8' is not a YC,ZC pair"),
+        ("0.8,x", "zc 'x' is not a number"),
+        ("0.8,0.5;0.8,0.5", "repeats a centre"),
+    ]:
+        with pytest.raises(InvalidParameter, match=r"^--centers: ") as info:
+            parse_centers(bad, name="--centers")
+        assert message in str(info.value)
+    for good in ("tcp://10.0.0.5:8786", "tcp://[::1]:8786", "tcp://node-3.cluster:1"):
+        assert parse_scheduler(good) == good
+    for bad in (
+        "localhost:8786",
+        "tcp://host",
+        "tcp://host:0",
+        "tcp://host:99999",
+        "http://host:8786",
+        "tcp://-host:8786",
+        "tcp://host:8786/x",
+    ):
+        with pytest.raises(InvalidParameter, match=r"^--scheduler: .* expected tcp://HOST:PORT"):
+            parse_scheduler(bad, name="--scheduler")
+
+
+def test_sweep_point_key_dict_and_validation() -> None:
+    p = SweepPoint(0.45, (0.9, 0.5), 0.2)
+    assert p.key == "yd2=0.450|yc=0.900|zc=0.500|m=0.200"
+    assert SweepPoint(0.1 + 0.35, (0.3 + 0.6, 0.5), 0.1 + 0.1).key == p.key  # float noise
+    assert SweepPoint(-1e-7, (0.9, -0.0), 0).key == "yd2=0.000|yc=0.900|zc=0.000|m=0.000"
+    assert SweepPoint.from_dict(p.to_dict()) == p
+    as_csv = {k: str(v) for k, v in p.to_dict().items()}
+    assert SweepPoint.from_dict(as_csv) == p
+    assert SweepPoint.from_dict({"yd2_m": 0.45, "center_m": [0.9, 0.5], "payload_kg": 0.2}) == p
+    assert isinstance(SweepPoint(1, [1, 0], 0).center_m, tuple)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.yd2_m = 0.5  # type: ignore[misc]
+    with pytest.raises(InvalidParameter, match="does not match the point"):
+        SweepPoint.from_dict({**p.to_dict(), "key": "yd2=0.500|yc=0.900|zc=0.500|m=0.200"})
+    with pytest.raises(InvalidParameter, match="'payload_kg' is missing"):
+        SweepPoint.from_dict({"yd2_m": 0.4, "yc_m": 0.9, "zc_m": 0.5})
+    with pytest.raises(InvalidParameter, match=r"`payload_kg` must be >= 0 kg, got -0.2"):
+        SweepPoint(0.4, (0.9, 0.5), -0.2)
+    with pytest.raises(InvalidParameter, match="`yd2_m` must be finite"):
+        SweepPoint(float("nan"), (0.9, 0.5), 0.0)
+    with pytest.raises(InvalidParameter, match="`center_m` must be a pair"):
+        SweepPoint(0.4, (0.9,), 0.0)  # type: ignore[arg-type]
+    with pytest.raises(InvalidParameter, match="share the key"):
+        grid((0.2, 0.2004), ((0.9, 0.5),), (0.0,))
+    with pytest.raises(InvalidParameter, match="`payloads` must not be empty"):
+        grid((0.2,), ((0.9, 0.5),), ())
+
+
+# ------------------------------------------------------------------------------------------
+# The store and the local executor
+
+
+def test_store_writes_one_row_per_point_and_a_rerun_computes_nothing(tmp_path: Path) -> None:
+    points, out, log = small_grid(), tmp_path / "s.csv", tmp_path / "calls.log"
+    rows = run_sweep(
+        points,
+        sweep_points.quadratic,
+        out,
+        workers=2,
+        fields=FIELDS,
+        progress=False,
+        extra_args={"log": str(log)},
+    )
+    lines = out.read_text().splitlines()
+    assert lines[0] == ",".join(BASE_COLUMNS + FIELDS)
+    assert len(lines) == 1 + len(points)
+    assert sorted(file_keys(out)) == sorted(p.key for p in points)
+    assert log_counts(log) == Counter(p.key for p in points)
+    assert [r["key"] for r in rows] == [p.key for p in points]  # grid order, not finish order
+    for p, r in zip(points, rows, strict=True):
+        expected = sweep_points.quadratic(p)
+        assert r["status"] == expected.get("status", "ok")
+        assert r["E_star_J"] == expected.get("E_star_J")  # floats round-trip exactly
+        assert r["n_steps"] == expected.get("n_steps")
+        assert (r["yd2_m"], (r["yc_m"], r["zc_m"]), r["payload_kg"]) == (
+            p.yd2_m,
+            p.center_m,
+            p.payload_kg,
+        )
+    assert Counter(r["status"] for r in rows) == {"ok": 21, "unreachable": 3}
+    unreachable = next(r for r in rows if r["status"] == "unreachable")
+    assert unreachable["reason"] == "brace point beyond the target centre"
+    assert unreachable["E_star_J"] is None
+
+    before = out.read_bytes()
+    again = run_sweep(
+        points,
+        sweep_points.quadratic,
+        out,
+        workers=2,
+        fields=FIELDS,
+        progress=False,
+        extra_args={"log": str(log)},
+    )
+    assert again == rows
+    assert out.read_bytes() == before
+    assert sum(log_counts(log).values()) == len(points)
+
+
+def test_failures_become_rows_with_reasons_and_can_be_retried(tmp_path: Path) -> None:
+    points, out, log = small_grid(), tmp_path / "s.csv", tmp_path / "calls.log"
+    rows = run_sweep(
+        points,
+        sweep_points.flaky,
+        out,
+        workers=2,
+        fields=FIELDS,
+        progress=False,
+        extra_args={"log": str(log)},
+    )
+    assert len(rows) == len(points) == len(read_results(out))
+    by_payload = {m: [r for r in rows if r["payload_kg"] == m] for m in (0.0, 0.2, 0.4)}
+    assert {r["status"] for r in by_payload[0.2]} == {"error"}
+    assert {r["reason"] for r in by_payload[0.2]} == {"ValueError: payload 0.2 kg is cursed"}
+    assert {r["status"] for r in by_payload[0.4]} == {"error"}
+    assert {r["reason"] for r in by_payload[0.4]} == {
+        "the point function returned list, expected a dict"
+    }
+    assert {r["status"] for r in by_payload[0.0]} == {"ok", "unreachable"}
+
+    # a plain rerun keeps the error rows; retry_errors runs exactly those points again
+    calls_before = log_counts(log)
+    run_sweep(
+        points,
+        sweep_points.flaky,
+        out,
+        workers=1,
+        fields=FIELDS,
+        progress=False,
+        extra_args={"log": str(log)},
+    )
+    assert log_counts(log) == calls_before
+    errored = {r["key"] for r in rows if r["status"] == "error"}
+    fixed = run_sweep(
+        points,
+        sweep_points.quadratic,
+        out,
+        workers=2,
+        fields=FIELDS,
+        progress=False,
+        extra_args={"log": str(log)},
+        retry_errors=True,
+    )
+    assert log_counts(log) - calls_before == Counter(errored)
+    assert Counter(file_keys(out)) == Counter(p.key for p in points)  # still one row each
+    assert {r["status"] for r in fixed} == {"ok", "unreachable"}
+
+
+def test_truncated_last_line_is_dropped_and_the_file_rewritten(tmp_path: Path) -> None:
+    points, out, log = small_grid()[:6], tmp_path / "s.csv", tmp_path / "calls.log"
+    run_sweep(points[:4], sweep_points.quadratic, out, workers=2, fields=FIELDS, progress=False)
+    data = out.read_bytes()
+    lost = read_results(out)[-1]["key"]
+    out.write_bytes(data[:-7])  # a kill in the middle of writing the last row
+    assert lost not in file_keys(out)
+
+    rows = run_sweep(
+        points,
+        sweep_points.quadratic,
+        out,
+        workers=2,
+        fields=FIELDS,
+        progress=False,
+        extra_args={"log": str(log)},
+    )
+    text = out.read_text()
+    assert text.endswith("\n")
+    assert text.count("\n") == 1 + len(points)
+    assert Counter(file_keys(out)) == Counter(p.key for p in points)
+    assert log_counts(log) == Counter([lost, points[4].key, points[5].key])
+    assert rows == [read_results(out)[file_keys(out).index(p.key)] for p in points]
+    assert not list(tmp_path.glob(".*.tmp"))
+
+    # only a partial header survived: start afresh
+    out.write_bytes(b"key,yd2_m,yc")
+    run_sweep(points[:2], sweep_points.quadratic, out, workers=1, fields=FIELDS, progress=False)
+    assert out.read_text().count("\n") == 3
+
+
+def test_a_dying_worker_stops_the_sweep_with_a_sweep_error_and_keeps_the_rows(
+    tmp_path: Path,
+) -> None:
+    points, out = small_grid(), tmp_path / "s.csv"
+    with pytest.raises(SweepError, match=r"a worker process died .* rerun the sweep to resume"):
+        run_sweep(points, sweep_points.crashing, out, workers=2, fields=FIELDS, progress=False)
+    kept = file_keys(out)
+    assert len(set(kept)) == len(kept) < len(points)
+    rows = run_sweep(points, sweep_points.quadratic, out, workers=2, fields=FIELDS, progress=False)
+    assert [r["key"] for r in rows] == [p.key for p in points]
+    assert Counter(file_keys(out)) == Counter(p.key for p in points)
+
+
+def test_incompatible_or_busy_store_is_refused(tmp_path: Path) -> None:
+    out = tmp_path / "s.csv"
+    points = small_grid()[:2]
+    run_sweep(points, sweep_points.quadratic, out, workers=1, fields=FIELDS, progress=False)
+    with pytest.raises(SweepError, match=r"this sweep writes .*choose another output file"):
+        run_sweep(
+            points, sweep_points.quadratic, out, workers=1, fields=("E_star_J",), progress=False
+        )
+    with ResultStore(out, FIELDS) as store:
+        store.open()
+        with pytest.raises(SweepError, match="another sweep is writing this file"):
+            run_sweep(points, sweep_points.quadratic, out, fields=FIELDS, progress=False)
+    out.write_text(out.read_text() + "not,a,row\nkey,1,2,3,4,ok,,,,\n")
+    with pytest.raises(SweepError, match=r"line 4 is malformed \(3 cells for 10 columns\)"):
+        run_sweep(points, sweep_points.quadratic, out, fields=FIELDS, progress=False)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"workers": 0}, "`workers` must be an integer >= 1, got 0"),
+        ({"scheduler": "localhost:8786"}, "expected tcp://HOST:PORT"),
+        ({"scheduler": "tcp://h:1", "workers": 2}, "`workers` applies to the local executor"),
+        ({"fields": ("status",)}, "must not repeat the base columns"),
+    ],
+)
+def test_run_sweep_rejects_bad_arguments(tmp_path: Path, kwargs: dict, message: str) -> None:
+    kwargs = {"fields": FIELDS, **kwargs}
+    with pytest.raises(InvalidParameter, match=message):
+        run_sweep(
+            small_grid(), sweep_points.quadratic, tmp_path / "s.csv", progress=False, **kwargs
+        )
+
+
+def test_unpicklable_point_function_is_refused(tmp_path: Path) -> None:
+    with pytest.raises(InvalidParameter, match="must be picklable"):
+        run_sweep(small_grid(), lambda p: {}, tmp_path / "s.csv", fields=FIELDS, progress=False)
+
+
+RESUMABLE_SCRIPT = """
+import sys
+sys.path[:0] = [sys.argv[1], sys.argv[2]]
+import sweep_points
+from bracing.sweep import grid, run_sweep
+points = grid((0.3, 0.5, 0.7, 0.9), ((0.8, 0.5), (1.0, 0.5)), (0.0, 0.2, 0.4))
+run_sweep(points, sweep_points.quadratic, sys.argv[3], workers=2, fields=sweep_points.FIELDS,
+          progress=False, extra_args={"log": sys.argv[4], "sleep_s": 0.2})
+"""
+
+
+def test_a_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path: Path) -> None:
+    points, out, log = small_grid(), tmp_path / "s.csv", tmp_path / "calls.log"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", RESUMABLE_SCRIPT, str(REPO_DIR), str(TESTS_DIR), str(out), str(log)],
+        cwd=tmp_path,
+    )
+    workers: list[psutil.Process] = []
+    try:
+        wait_for_rows(out, 6, proc, timeout_s=30)
+        workers = children_of(proc.pid)
+        proc.send_signal(signal.SIGKILL)  # the sweep process only, as `kill -9 PID` would
+        proc.wait(timeout=10)
+        # orphaned workers notice and exit instead of computing on
+        _, alive = psutil.wait_procs(workers, timeout=5)
+        assert not alive, f"workers outlived the killed sweep: {alive}"
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for p in children_of(proc.pid) + workers:
+            if p.is_running():
+                p.kill()
+
+    partial = file_keys(out)
+    assert 6 <= len(partial) < len(points)
+    assert len(set(partial)) == len(partial)
+    assert out.read_text().count(",".join(BASE_COLUMNS)) == 1
+
+    rows = run_sweep(
+        points,
+        sweep_points.quadratic,
+        out,
+        workers=2,
+        fields=FIELDS,
+        progress=False,
+        extra_args={"log": str(log)},
+    )
+    assert [r["key"] for r in rows] == [p.key for p in points]
+    assert Counter(file_keys(out)) == Counter(p.key for p in points)
+    calls = log_counts(log)
+    assert all(calls[key] == 1 for key in partial), "a finished point was computed again"
+    assert set(calls) == {p.key for p in points}
+    # only points in flight at the kill may have run twice
+    assert sum(calls.values()) - len(points) <= 6
+
+
+# ------------------------------------------------------------------------------------------
+# Dask
+
+
+def test_dask_cluster_gives_the_local_executors_rows(tmp_path: Path) -> None:
+    distributed = pytest.importorskip("distributed")
+    points = small_grid()
+    local = run_sweep(
+        points, sweep_points.flaky, tmp_path / "local.csv", workers=2, fields=FIELDS, progress=False
+    )
+    # threads in this process, but TCP between client, scheduler and workers: every task and
+    # result is serialised, and no worker interpreter has to start on a 2-core CI machine
+    with distributed.LocalCluster(
+        n_workers=2,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp",
+        host="127.0.0.1",
+        dashboard_address=":0",
+    ) as cluster:
+        assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+        remote = run_sweep(
+            points,
+            sweep_points.flaky,
+            tmp_path / "dask.csv",
+            scheduler=cluster.scheduler_address,
+            fields=FIELDS,
+            progress=False,
+        )
+        assert remote == local
+        assert (tmp_path / "dask.csv").read_text().count("\n") == 1 + len(points)
+        again = run_sweep(
+            points,
+            sweep_points.flaky,
+            tmp_path / "dask.csv",
+            scheduler=cluster.scheduler_address,
+            fields=FIELDS,
+            progress=False,
+        )
+        assert again == local
+    assert {r["status"] for r in local} == {"ok", "unreachable", "error"}
+
+
+# ------------------------------------------------------------------------------------------
+# The optimum table
+
+
+def test_optimum_table_on_hand_made_rows() -> None:
+    def row(yd2: float, yc: float, m: float, e: object, status: str = "ok") -> dict:
+        return {
+            "yd2_m": yd2,
+            "yc_m": yc,
+            "zc_m": 0.5,
+            "payload_kg": m,
+            "status": status,
+            "E_star_J": e,
+        }
+
+    rows = [
+        row(0.3, 0.9, 0.0, 5.0),
+        row(0.45, 0.9, 0.0, 2.0),
+        row(0.6, 0.9, 0.0, 3.0),
+        row(0.7, 0.9, 0.0, 0.1, "painleve"),  # lower, but not ok
+        row(0.3, 0.9, 0.2, float("nan")),
+        row(0.4, 0.9, 0.2, 4.0),
+        row(0.5, 0.9, 0.2, 4.0),
+        row(0.3, 1.0, 0.0, None, "unreachable"),
+        row(0.4, 1.0, 0.0, 1.0, "diverged"),
+    ]
+    assert optimum_table(rows) == [
+        {
+            "center": [0.9, 0.5],
+            "payload_kg": 0.0,
+            "yd2_opt_m": 0.45,
+            "S_opt_m": 0.45,
+            "E_min_J": 2.0,
+        },
+        {
+            "center": [0.9, 0.5],
+            "payload_kg": 0.2,
+            "yd2_opt_m": 0.4,
+            "S_opt_m": 0.5,
+            "E_min_J": 4.0,
+        },  # a tie goes to the first row; NaN is no candidate
+        {
+            "center": [1.0, 0.5],
+            "payload_kg": 0.0,
+            "yd2_opt_m": None,
+            "S_opt_m": None,
+            "E_min_J": None,
+        },
+    ]
+    assert optimum_table([]) == []
+
+
+# ------------------------------------------------------------------------------------------
+# The command
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--yd2", "0.2:1.0:x"], "--yd2: step 'x' is not a number"),
+        (["--payloads=-0.2,0.4"], "--payloads: values must be >= 0, got -0.2"),
+        (["--payloads", "-0.2"], "--payloads: values must be >= 0, got -0.2"),
+        (["--centers", "0.8;0.9,0.5"], "--centers: '0.8' is not a YC,ZC pair"),
+        (["--workers", "0"], "--workers: expected an integer >= 1, got '0'"),
+        (["--workers", "two"], "--workers: expected an integer >= 1, got 'two'"),
+        (["--scheduler", "10.0.0.5:8786"], "--scheduler: '10.0.0.5:8786' is not a scheduler"),
+        (["--scheduler", "tcp://h:1", "--workers", "2"], "--workers: applies to local"),
+        (["--set", "no_equals"], "--set: expected KEY=VALUE, got 'no_equals'"),
+    ],
+)
+def test_command_rejects_bad_input_in_one_line(
+    argv: list[str], message: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["sweep", "--out", str(tmp_path / "s.csv"), *argv]) == 2
+    err = capsys.readouterr().err
+    assert err == f"bracing: error: {err.removeprefix('bracing: error: ').strip()}\n"
+    assert message in err
+    assert not (tmp_path / "s.csv").exists()
+
+
+CLI_SCRIPT = """
+import signal, sys, types
+signal.signal(signal.SIGINT, signal.default_int_handler)  # even if our parent ignores Ctrl-C
+sys.path[:0] = [sys.argv[1], sys.argv[2]]
+import sweep_points
+import bracing.experiments.optimum as optimum
+optimum.evaluate_point = sweep_points.fake_evaluate_point
+optimum.check_sweep_inputs = lambda *args: None  # the stand-in takes made-up overrides
+optimum.FIELDS = sweep_points.OPTIMUM_FIELDS
+from bracing.cli import main
+raise SystemExit(main(sys.argv[3:]))
+"""
+
+
+def test_command_ctrl_c_then_resume_prints_the_optimum_table(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The real command with a stand-in for ``evaluate_point`` (same signature and fields)."""
+    out, log = tmp_path / "s.csv", tmp_path / "calls.log"
+    argv = [
+        "sweep",
+        "--yd2",
+        "0.3:0.9:0.2",
+        "--centers",
+        "0.8,0.5;1.0,0.5",
+        "--payloads",
+        "0:0.4:0.2",
+        "--out",
+        str(out),
+        "--scenario",
+        "fig16_other",
+        "--set",
+        f"log={log}",
+    ]
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            CLI_SCRIPT,
+            str(REPO_DIR),
+            str(TESTS_DIR),
+            *argv,
+            "--workers",
+            "2",
+            "--set",
+            "sleep_s=0.2",
+        ],
+        cwd=tmp_path,
+        stderr=subprocess.PIPE,
+        start_new_session=True,
+    )
+    workers: list[psutil.Process] = []
+    try:
+        wait_for_rows(out, 4, proc, timeout_s=30)
+        workers = children_of(proc.pid)
+        os.killpg(proc.pid, signal.SIGINT)  # Ctrl-C reaches the whole foreground group
+        _, err = proc.communicate(timeout=20)
+        _, alive = psutil.wait_procs(workers, timeout=5)
+        assert not alive
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, err.decode()
+    assert "bracing: interrupted;" in err.decode()
+    assert "rerun the same command to resume" in err.decode()
+    assert "Traceback" not in err.decode()
+    partial = file_keys(out)
+    assert 4 <= len(partial) < 24
+    assert out.read_bytes().endswith(b"\n")
+
+    import bracing.experiments.optimum as optimum
+
+    monkeypatch.setattr(optimum, "evaluate_point", sweep_points.fake_evaluate_point)
+    monkeypatch.setattr(optimum, "check_sweep_inputs", lambda *args: None)
+    monkeypatch.setattr(optimum, "FIELDS", sweep_points.OPTIMUM_FIELDS)
+    capsys.readouterr()
+    assert main([*argv, "--no-progress"]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    rows = read_results(out)
+    assert len(rows) == 24 and Counter(r["key"] for r in rows).most_common(1)[0][1] == 1
+    assert all(log_counts(log)[key] == 1 for key in partial)
+    assert {r["mean_fn_N"] for r in rows} == {2.0}  # --scenario reached the point function
+    assert list(rows[0]) == [*BASE_COLUMNS, *sweep_points.OPTIMUM_FIELDS]
+    assert printed[0].startswith(f"24 points in {out}: ")
+    assert "21 ok" in printed[0] and "3 unreachable" in printed[0]
+    assert printed[1].split()[:3] == ["centre", "(yc,", "zc)"]
+    table = [line.split() for line in printed[2:]]
+    assert len(table) == 6  # centres (0.8, 0.5), (1.0, 0.5) x payloads 0, 0.2, 0.4 kg
+    # quadratic's minimum lies at yc - 0.4 - 0.1 m [m]; E* = (yd2 - that)^2 + m [J]
+    assert table[1] == ["(0.800,", "0.500)", "0.200", "0.300", "0.500", "0.2064"]
+    assert table[5] == ["(1.000,", "0.500)", "0.400", "0.500", "0.500", "0.4036"]
+    order = [p.key for p in grid((0.3, 0.5, 0.7, 0.9), ((0.8, 0.5), (1.0, 0.5)), (0, 0.2, 0.4))]
+    in_grid_order = sorted(rows, key=lambda r: order.index(r["key"]))  # ties: the first wins
+    for line, entry in zip(table, optimum_table(in_grid_order), strict=True):
+        assert float(line[3]) == pytest.approx(entry["yd2_opt_m"])
+
+
+def test_errors_raised_are_bracing_errors() -> None:
+    assert issubclass(SweepError, BracingError)
+    assert issubclass(InvalidParameter, BracingError)
