@@ -163,6 +163,8 @@ class Simulation:
                                                                              s.unit_normal))
                                     for s in surfaces]).reshape(-1, 3, 3)
         self._dyn_cache: dict[tuple[int, ...], tuple[CoupledDynamics, Controller]] = {}
+        self._rates_cache: dict[tuple[int, ...], Callable[..., tuple[np.ndarray,
+                                                                      np.ndarray]]] = {}
         self.q0 = self.initial_pose()
 
     # ------------------------------------------------------------------------------ geometry
@@ -249,8 +251,9 @@ class Simulation:
         last_fn: list[np.ndarray] = [np.zeros(0)]
 
         def rhs(t: float, y: np.ndarray) -> np.ndarray:
-            out = np.empty_like(y)
-            last_fn[0] = self.rates(active[0], t, y[:n], y[n:2 * n], y[2 * n:nq], out)[0]
+            out = np.empty(y.shape)
+            last_fn[0] = self.rates_function(active[0])(t, y[:n], y[n:2 * n], y[2 * n:nq],
+                                                         out)[0]
             return out
 
         N = len(t_out)
@@ -346,39 +349,71 @@ class Simulation:
         """The closed-loop right-hand side, fused: Pinocchio terms, then one compiled call.
 
         Fills ``out`` with (dq, ddq, di/dt, v_j i_j, R i^2, (D + D_m) dq^2, friction loss,
-        normal-force work) and returns (f_n [N], v [V]). Same equations as :meth:`CoupledDynamics.rates`
-        with the controller's voltage, without building the intermediate records.
+        normal-force work) and returns (f_n [N], v [V]). Same equations as
+        :meth:`CoupledDynamics.rates` with the controller's voltage, without building the
+        intermediate records.
         """
+        return self.rates_function(active)(t, q, dq, i, out)
+
+    def rates_function(self, active: tuple[int, ...]) -> Callable[..., tuple[np.ndarray,
+                                                                              np.ndarray]]:
+        """:meth:`rates` for one set of braces in contact, with every constant bound once."""
+        fn = self._rates_cache.get(active)
+        if fn is None:
+            fn = self._rates_cache[active] = self._make_rates(active)
+        return fn
+
+    def _make_rates(self, active: tuple[int, ...]) -> Callable[..., tuple[np.ndarray,
+                                                                           np.ndarray]]:
         dyn, ctrl = self.system(active)
-        model, data, drv = dyn.model, dyn.data, self.drive
-        pin.computeAllTerms(model, data, q, dq)
-        Minv = pin.computeMinverse(model, data, q)
-        hid = self.robot.hand_fid
-        hand = pin.updateFramePlacement(model, data, hid).translation
-        J_hand = pin.getFrameJacobian(model, data, hid, LWA)[:3]
-        task = self.hand_task
+        model, data, drv, task = dyn.model, dyn.data, self.drive, self.hand_task
+        hid, circle = self.robot.hand_fid, self._circle
+        all_terms, minverse = pin.computeAllTerms, pin.computeMinverse
+        placement, jacobian = pin.updateFramePlacement, pin.getFrameJacobian
+        drive_consts = (drv.D_total, drv.Km, drv.R, drv.inv_L, drv.Kv, task._kp, task._kd,
+                        circle)
         if not active:
-            v = kernel.free_rates(out, Minv, data.nle, dq, i, drv.D_total, drv.Km, drv.R,
-                                  drv.inv_L, drv.Kv, task._kp, task._kd, self._circle, t, hand,
-                                  J_hand)
-            return _NO_FORCE, v
+            free = kernel.free_rates
+
+            def free_rates(t: float, q: np.ndarray, dq: np.ndarray, i: np.ndarray,
+                           out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                all_terms(model, data, q, dq)
+                Minv = minverse(model, data, q)
+                hand = placement(model, data, hid).translation
+                v = free(out, Minv, data.nle, dq, i, *drive_consts, t, hand,
+                         jacobian(model, data, hid, LWA)[:3])
+                return _NO_FORCE, v
+
+            return free_rates
         assert isinstance(ctrl, BracingController) and dyn.constraint is not None
         cons = dyn.constraint
-        p = cons.p
-        r = np.empty((p, 3))
-        Js = np.empty((p, 3, self.robot.n))
-        acc = np.empty((p, 3))
-        for k, fid in enumerate(cons.frame_ids):
-            r[k] = pin.updateFramePlacement(model, data, fid).translation
-            Js[k] = pin.getFrameJacobian(model, data, fid, LWA)[:3]
-            acc[k] = pin.getFrameClassicalAcceleration(model, data, fid, LWA).linear
-        fn, v, a_min, r_min = kernel.braced_rates(
-            out, Minv, data.nle, dq, i, drv.D_total, drv.Km, drv.R, drv.inv_L, drv.Kv,
-            task._kp, task._kd, self._circle, t, hand, J_hand, cons.normals, cons.unit_normals,
-            cons.offsets, cons.P, cons.K, cons.width2, dyn.alpha, dyn.beta2, r, Js, acc,
-            ctrl._kp_proj, ctrl._kd_proj, ctrl.brace_targets, ctrl.fn_desired)
-        dyn.check_margin(a_min, r_min)
-        return fn, v
+        fids = list(enumerate(cons.frame_ids))
+        r = np.empty((cons.p, 3))                   # reused: only read inside the kernel call
+        Js = np.empty((cons.p, 3, self.robot.n))
+        acc = np.empty((cons.p, 3))
+        surface = (cons.normals, cons.unit_normals, cons.offsets, cons.P, cons.K, cons.width2,
+                   dyn.alpha, dyn.beta2)
+        control = (ctrl._kp_proj, ctrl._kd_proj, ctrl.brace_targets, ctrl.fn_desired)
+        classical = pin.getFrameClassicalAcceleration
+        braced, ratio = kernel.braced_rates, dyn.painleve_ratio
+
+        def braced_rates(t: float, q: np.ndarray, dq: np.ndarray, i: np.ndarray,
+                         out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            all_terms(model, data, q, dq)
+            Minv = minverse(model, data, q)
+            hand = placement(model, data, hid).translation
+            J_hand = jacobian(model, data, hid, LWA)[:3]
+            for k, fid in fids:
+                r[k] = placement(model, data, fid).translation
+                Js[k] = jacobian(model, data, fid, LWA)[:3]
+                acc[k] = classical(model, data, fid, LWA).linear
+            fn, v, a_min, r_min = braced(out, Minv, data.nle, dq, i, *drive_consts, t, hand,
+                                         J_hand, *surface, r, Js, acc, *control)
+            if not a_min > ratio * r_min:
+                dyn.check_margin(a_min, r_min)
+            return fn, v
+
+        return braced_rates
 
     def _impact(self, q: np.ndarray, dq: np.ndarray, points: list[int]) -> np.ndarray:
         """Plastic impact of brace points ``points``: remove their approach velocity along the
