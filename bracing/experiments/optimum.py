@@ -42,6 +42,27 @@ def point_overrides(point: SweepPoint) -> list[str]:
             f"target.center_m=[{yc},{zc}]", f"hand.initial_m=[{yc},{zc}]", f"payload_kg={m}"]
 
 
+def pre_run_status(sim: Simulation) -> tuple[str, str]:
+    """Why a built sweep point cannot run, before running it: ``("flat", why)`` when links 1-2
+    lie flat on the floor, ``("unreachable", why)`` when the far side of the circle is out of
+    reach of the links between the brace and the hand, else ``("", "")``."""
+    robot = sim.robot
+    if not robot.brace_fids:
+        return "", ""
+    elbow = robot.frame_position(sim.q0, robot.brace_fids[0])
+    base_reach = chain_reach(robot, None, robot.brace_fids[0])
+    if np.linalg.norm(elbow - sim._plane_origin) >= base_reach - 1e-9:
+        return "flat", (f"links 1-2 lie flat on the floor: the elbow at "
+                        f"{np.round(elbow[1:], 3).tolist()} m is at their full reach "
+                        f"{base_reach:.3f} m (link 1 would rest on the floor)")
+    reach = chain_reach(robot, robot.brace_fids[0], robot.hand_fid)
+    far = float(np.linalg.norm(np.asarray(sim.target.center_m) - elbow)) + sim.target.radius_m
+    if far > reach + 1e-9:
+        return "unreachable", (f"the circle is out of reach of links 3-4: its far side is "
+                               f"{far:.3f} m from the elbow, the links reach {reach:.3f} m")
+    return "", ""
+
+
 def check_sweep_inputs(point: SweepPoint, scenario: str = "fig16_base",
                        overrides: tuple[str, ...] = ()) -> None:
     """Fail once, before a sweep starts, on a bad scenario or override (not once per point)."""
@@ -57,19 +78,9 @@ def evaluate_point(point: SweepPoint, scenario: str = "fig16_base",
         sim = Simulation(sc)
     except BracingError as exc:
         return {**empty, "status": "unreachable", "reason": str(exc)}
-    robot = sim.robot
-    elbow = sim.world_point(sc.braces[0].initial_m, "braces.0.initial_m")
-    base_reach = chain_reach(robot, None, robot.brace_fids[0])
-    if np.linalg.norm(elbow - sim._plane_origin) >= base_reach - 1e-9:
-        return {**empty, "status": "flat",
-                "reason": f"links 1-2 lie flat on the floor: y_d2 = {point.yd2_m} m is their "
-                          f"full reach {base_reach:.3f} m (link 1 would rest on the floor)"}
-    reach = chain_reach(robot, robot.brace_fids[0], robot.hand_fid)
-    far = float(np.linalg.norm(np.asarray(sim.target.center_m) - elbow)) + sim.target.radius_m
-    if far > reach + 1e-9:
-        return {**empty, "status": "unreachable",
-                "reason": f"the circle is out of reach of links 3-4: its far side is {far:.3f} m "
-                          f"from the elbow, the links reach {reach:.3f} m"}
+    status, reason = pre_run_status(sim)
+    if status:
+        return {**empty, "status": status, "reason": reason}
     res = sim.run()
     if res.stop_reason:
         return {**empty, "status": res.stop_reason, "reason": res.stop_message,

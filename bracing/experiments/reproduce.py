@@ -86,21 +86,10 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
     timings: dict[str, float] = {}
     store = out.resolve().parent / f".{out.name}.sweep-{'quick' if settings.quick else 'full'}.csv"
     with atomic_dir(out) as tmp:
-        figs: dict[str, str] = {}
-
-        def fig(name: str, fn: Any, *args: Any) -> None:
-            path = tmp / f"{name}.png"
-            fn(*args, path)
-            figs[name] = path.name
-
         _stage("energy, Fig. 3-6: braced and free 30 s runs")
         t0 = time.perf_counter()
         en: EnergyExperiment = run_energy(workers=settings.workers, progress=progress)
         timings["energy_s"] = time.perf_counter() - t0
-        fig("fig03_hand", plots.fig03_hand, en)
-        fig("fig04_energy", plots.fig04_energy, en)
-        fig("fig05_motor_free", plots.fig05_06_motor, en.free, "Fig. 5: free arm")
-        fig("fig06_motor_braced", plots.fig05_06_motor, en.braced, "Fig. 6: elbow braced")
 
         starts = tuple(STARTS[k] for k in settings.starts)
         _stage(f"tracking, Fig. 7-13: {len(starts)} starts x (braced + 3 free gain sets)")
@@ -108,12 +97,6 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
         tr: TrackingExperiment = run_tracking(
             starts, (f"duration_s={settings.tracking_duration_s}",), settings.workers, progress)
         timings["tracking_s"] = time.perf_counter() - t0
-        fig("fig07_starts", plots.fig07_starts, tr)
-        fig("fig08_tracking_braced", plots.fig08_09_tracking, tr, "braced")
-        for key in ("a", "b", "c"):
-            fig(f"fig09_tracking_free_{key}", plots.fig08_09_tracking, tr, f"free_{key}")
-        fig("fig10_configurations", plots.fig10_configurations, tr)
-        fig("fig11_13_convergence", plots.fig11_13_convergence, tr)
 
         n_pts = len(settings.yd2_values) * len(settings.centers) * len(settings.payloads)
         _stage(f"bracing-position optimisation, Fig. 14-22: {n_pts} runs")
@@ -121,17 +104,12 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
         rows = run_sweep_stage(settings, store, progress)
         timings["sweep_s"] = time.perf_counter() - t0
         table = optimum_table(rows)
-        fig("fig14_15_setup", plots.fig14_15_setup)
-        for k, m in enumerate(settings.payloads):
-            fig(f"fig{16 + int(round(m / 0.2)) if not settings.quick else 16 + k}_energy_M{m:.1f}",
-                plots.fig16_22_energy, rows, m)
-        fig("optimum_summary", plots.optimum_summary, table)
 
-        replay_name = None
-        try:
-            replay_name = _write_replay(tmp, tr)
-        except ImportError as exc:  # the replay module is optional for the numbers
-            _stage(f"replay skipped: {exc}")
+        _stage("figures, replay, report")
+        t0 = time.perf_counter()
+        figs = plots.all_figures(tmp, en, tr, rows, table)
+        replay_name = _write_replay(tmp, tr)
+        timings["figures_s"] = time.perf_counter() - t0
         timings["total_s"] = time.perf_counter() - t_all
         results: dict[str, Any] = {
             "energy": en.results(),
@@ -157,8 +135,8 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
     return results
 
 
-def _write_replay(folder: Path, tr: TrackingExperiment) -> str | None:
-    """Side-by-side meshcat replay of start 1, braced and free (gain set c)."""
+def _write_replay(folder: Path, tr: TrackingExperiment) -> str:
+    """Side-by-side meshcat replay of start 1, braced and free (gain set c); the file name."""
     from bracing.replay import as_replay_run, write_html
 
     runs = [as_replay_run(tr.runs["braced"][0], label="braced (start 1)"),
