@@ -3,6 +3,7 @@ not our own numbers replayed, but the statements of Sec. 4 as inequalities."""
 
 from __future__ import annotations
 
+import itertools
 import json
 from pathlib import Path
 
@@ -51,8 +52,8 @@ def test_optimal_brace_moves_towards_the_circle_and_energy_grows_with_payload(
     assert len(table) >= 3 and all(r["E_min_J"] is not None for r in table)
     S = [r["S_opt_m"] for r in table]
     E = [r["E_min_J"] for r in table]
-    assert all(b <= a + 1e-9 for a, b in zip(S, S[1:])), S     # S does not increase
-    assert all(b > a for a, b in zip(E, E[1:])), E               # the minimum energy increases
+    assert all(b <= a + 1e-9 for a, b in itertools.pairwise(S)), S     # S does not increase
+    assert all(b > a for a, b in itertools.pairwise(E)), E         # the minimum energy grows
 
 
 @pytest.mark.slow
