@@ -154,10 +154,8 @@ def brace_torque(kp_proj, kd_proj, targets, r, rdot, Js):  # type: ignore[no-unt
 def bracing_torque(B, a, A, fn_desired, p_vec):  # type: ignore[no-untyped-def]
     """Eq. 23: tau = B^+ (a - A f_nd) + (I - B^+ B) p, B^+ = B^T (B B^T)^-1 [N·m]."""
     BBt = B @ B.T
-    if BBt.shape[0] == 1:
-        Bp = B.T / BBt[0, 0]
-    else:
-        Bp = B.T @ np.linalg.inv(BBt)
+    Bt = np.ascontiguousarray(B.T)
+    Bp = Bt / BBt[0, 0] if BBt.shape[0] == 1 else Bt @ np.linalg.inv(BBt)
     return Bp @ (a - A @ fn_desired) + p_vec - Bp @ (B @ p_vec)
 
 
