@@ -118,6 +118,8 @@ class BracingController:
         brace_gains: K_p2y, K_d2y per point.
         brace_projectors: (p, 3, 3) projection onto the controlled brace directions.
         Kv: torque-to-voltage gain (n,) [V/(N·m)].
+        weighted: use the inertia-weighted inverse C_q^T M_c^-1 of B instead of the paper's
+            Moore-Penrose B^+ (see :func:`bracing.kernel.bracing_torque_weighted`).
     """
 
     def __init__(
@@ -128,8 +130,10 @@ class BracingController:
         brace_gains: list[PDGains],
         brace_projectors: np.ndarray,
         Kv: np.ndarray,
+        weighted: bool = False,
     ) -> None:
         self.hand = hand
+        self.weighted = bool(weighted)
         self.fn_desired = np.asarray(fn_desired, dtype=float)
         self.brace_targets = np.asarray(brace_targets, dtype=float)
         self.brace_gains = brace_gains
@@ -149,7 +153,10 @@ class BracingController:
     def torque(self, t: float, st: StateTerms) -> np.ndarray:
         """tau of Eq. 23 [N·m]."""
         rel = st.relation
-        assert rel is not None
+        assert rel is not None and st.brace is not None
+        if self.weighted:
+            return kernel.bracing_torque_weighted(rel.B, st.brace.Cq, rel.Mc, rel.a, rel.A,
+                                                  self.fn_desired, self.p_term(t, st))
         return kernel.bracing_torque(rel.B, rel.a, rel.A, self.fn_desired, self.p_term(t, st))
 
     def voltage(self, t: float, st: StateTerms) -> np.ndarray:

@@ -125,6 +125,30 @@ def _branch_ok(robot: RobotModel, targets: Sequence[IKTarget], q: np.ndarray, si
     return True
 
 
+def _search(robot: RobotModel, targets: Sequence[IKTarget], planar_rows: Sequence[int] | None,
+            branch: str, q_seed: np.ndarray, lo: np.ndarray, hi: np.ndarray, tries: int,
+            tol: float) -> tuple[np.ndarray | None, float]:
+    """(best pose or None, smallest position error [m] met) over deterministic restarts."""
+    rows = np.array(planar_rows if planar_rows is not None else (0, 1, 2))
+    rng = np.random.default_rng(12345)
+    best: tuple[float, np.ndarray] | None = None
+    least_err = np.inf
+    for k in range(tries):
+        q0 = q_seed if k == 0 else rng.uniform(lo, hi)
+        q, err = _solve_from(robot, targets, rows, q0, lo, hi)
+        least_err = min(least_err, err)
+        if err > tol:
+            continue
+        if planar_rows is not None:
+            if _branch_ok(robot, targets, q, branch):
+                return q, err
+            continue
+        dist = float(np.linalg.norm(q - q_seed))
+        if best is None or dist < best[0]:
+            best = (dist, q)
+    return (best[1] if best is not None else None), least_err
+
+
 def solve_initial_pose(
     robot: RobotModel,
     targets: Sequence[IKTarget],
@@ -141,36 +165,41 @@ def solve_initial_pose(
         targets: the points to place (brace points and hand).
         planar_rows: world rows of the motion plane for a planar arm (e.g. (1, 2)), else None.
         branch: ``up`` or ``down`` (planar arms, see the module docstring).
-        seed: start configuration for spatial arms (the neutral one when None).
+        seed: start configuration for spatial arms, whose nearest solution is taken (the
+            neutral one, clipped into the limits, when None).
         tries: number of deterministic random restarts.
         tol: accepted position error [m].
+
+    Raises:
+        UnreachableError: naming the first target (from the base outwards) that cannot be
+            placed together with the ones before it.
     """
     model = robot.model
-    rows = np.array(planar_rows if planar_rows is not None else (0, 1, 2))
     _reach_check(robot, targets)
     lo = np.where(np.isfinite(model.lowerPositionLimit), model.lowerPositionLimit, -np.pi)
     hi = np.where(np.isfinite(model.upperPositionLimit), model.upperPositionLimit, np.pi)
     lo, hi = np.minimum(lo, hi - 1e-9), np.maximum(hi, lo + 1e-9)
-    rng = np.random.default_rng(12345)
-    q_seed = pin.neutral(model) if seed is None else np.asarray(seed, dtype=float)
-    best: tuple[float, np.ndarray] | None = None
-    worst_err = np.inf
-    for k in range(tries):
-        q0 = q_seed if k == 0 else rng.uniform(lo, hi)
-        q, err = _solve_from(robot, targets, rows, q0, lo, hi)
-        worst_err = min(worst_err, err)
-        if err > tol:
+    q_seed = np.clip(pin.neutral(model) if seed is None else np.asarray(seed, dtype=float),
+                     lo, hi)
+    q, err = _search(robot, targets, planar_rows, branch, q_seed, lo, hi, tries, tol)
+    if q is not None:
+        return q
+    # which target breaks it: add them from the base outwards
+    ordered = sorted(targets, key=lambda t: len(_chain_joints(model, t.fid)))
+    for m in range(1, len(ordered) + 1):
+        q_m, err_m = _search(robot, ordered[:m], planar_rows, branch, q_seed, lo, hi,
+                             max(8, tries // 4), tol)
+        if q_m is not None:
             continue
-        if planar_rows is not None:
-            if _branch_ok(robot, targets, q, branch):
-                return q
-            continue
-        dist = float(np.linalg.norm(q - q_seed))
-        if best is None or dist < best[0]:
-            best = (dist, q)
-    if best is not None:
-        return best[1]
+        t = ordered[m - 1]
+        where = np.round(t.position, 4).tolist()
+        why = (f"no pose on the '{branch}' branch" if err_m <= tol
+               else f"the closest pose misses by {err_m:.3g} m")
+        others = ", ".join(o.name for o in ordered[:m - 1])
+        with_others = f" together with {others}" if others else ""
+        raise UnreachableError(
+            f"{t.name}: {where} is out of reach{with_others} within the joint limits ({why})")
     names = ", ".join(t.name for t in targets)
-    why = (f"no pose on the '{branch}' branch" if worst_err <= tol
-           else f"the closest pose misses by {worst_err:.3g} m")
+    why = (f"no pose on the '{branch}' branch" if err <= tol
+           else f"the closest pose misses by {err:.3g} m")
     raise UnreachableError(f"{names}: cannot be reached together within the joint limits ({why})")

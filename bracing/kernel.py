@@ -160,6 +160,20 @@ def bracing_torque(B, a, A, fn_desired, p_vec):  # type: ignore[no-untyped-def]
 
 
 @njit(**_opts)
+def bracing_torque_weighted(B, Cq, Mc, a, A, fn_desired, p_vec):  # type: ignore[no-untyped-def]
+    """Eq. 23 with the inertia-weighted inverse B^# = M B^T (B M B^T)^-1 = C_q^T M_c^-1 [N·m].
+
+    Since B = C_q M^-1, B^# needs no M: tau = C_q^T M_c^-1 (a - A f_nd - B p) + p. It satisfies
+    B tau = a - A f_nd like Eq. 23, and its null space I - B^# B is the dynamically consistent
+    one: the force term loads the joints in proportion to how they move the brace points
+    (C_q^T), not to how light they are (B^T = M^-1 C_q^T).
+    """
+    rhs = a - A @ fn_desired - B @ p_vec
+    lam = rhs / Mc[0, 0] if Mc.shape[0] == 1 else np.linalg.solve(Mc, rhs)
+    return Cq.T @ lam + p_vec
+
+
+@njit(**_opts)
 def circle_target(center, ru, rv, omega, t):  # type: ignore[no-untyped-def]
     """Eq. 26-27: r_d = c + cos(w t) rho u + sin(w t) rho v and its rate [m, m/s]."""
     c, s = math.cos(omega * t), math.sin(omega * t)
@@ -171,10 +185,12 @@ def circle_target(center, ru, rv, omega, t):  # type: ignore[no-untyped-def]
 @njit(**_opts)
 def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, target, t, hand,  # type: ignore[no-untyped-def]
                  J_hand, normals, unit_normals, offsets, P, K, width2, alpha, beta2, r, Js,
-                 drift_vec, kp_proj, kd_proj, targets, fn_desired):
+                 drift_vec, kp_proj, kd_proj, targets, fn_desired, weighted):
     """The whole right-hand side of a braced arm under the bracing controller (Eq. 1-25).
 
     ``target`` (4, 3) holds the circle of Eq. 26-27: centre, rho u, rho v, (omega, 0, 0).
+    ``weighted`` selects the inertia-weighted inverse of :func:`bracing_torque_weighted`
+    instead of the paper's Moore-Penrose B^+.
     Fills ``out`` with (dq, ddq, di/dt, v_j i_j, R i^2, (D + D_m) dq^2, friction loss,
     normal-force work) and returns (f_n, v, min eig A, min eig M_c P).
     """
@@ -187,7 +203,10 @@ def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, targe
     B, a, A, Mc = force_relation(Cq, Minv, Jt_T, K, P, bias, drift_total)
     p_vec = hand_torque(kp_h, kd_h, rd, drd, hand, J_hand @ dq, J_hand) + brace_torque(
         kp_proj, kd_proj, targets, r, rdot, Js)                     # Eq. 24
-    v = Kv * bracing_torque(B, a, A, fn_desired, p_vec)             # Eq. 23, 25
+    if weighted:
+        v = Kv * bracing_torque_weighted(B, Cq, Mc, a, A, fn_desired, p_vec)
+    else:
+        v = Kv * bracing_torque(B, a, A, fn_desired, p_vec)         # Eq. 23, 25
     tau = Km * i                                                    # Eq. 20
     fn = solve_force(A, a, B, tau)                                  # Eq. 1
     Jc_T = Cq.T * P.reshape(1, -1)                                  # Eq. 5, 7

@@ -37,7 +37,10 @@ class BracePointSpec:
 
     @property
     def label(self) -> str:
-        return self.frame if self.frame is not None else f"{self.link}+{list(self.point_m)}"
+        name = self.frame if self.frame is not None else self.link
+        if self.link is None and not any(self.point_m):
+            return str(name)
+        return f"{name}+{[float(v) for v in self.point_m]}"
 
 
 def _frame_names(model: pin.Model) -> list[str]:
@@ -97,6 +100,9 @@ def check_urdf_inertias(xml: str, allow_zero: Sequence[str] = ()) -> None:
                 raise InvalidURDF(
                     f"robot: URDF does not parse: joint '{jname}' names {role} link "
                     f"'{lname}', which does not exist")
+    # a massless marker link (tool0, ee_link of the UR arms) is fine when a fixed joint or
+    # nothing at all holds it: it only adds a frame. A moving joint needs a body with mass.
+    moved_by = {j.child: j.type for j in urdf.joint_map.values()}
     for name, link in urdf.link_map.items():
         inertial = link.inertial
         if inertial is None:
@@ -104,7 +110,8 @@ def check_urdf_inertias(xml: str, allow_zero: Sequence[str] = ()) -> None:
         mass = float(inertial.mass) if inertial.mass is not None else 0.0
         if not np.isfinite(mass):
             raise InvalidURDF(f"robot: link '{name}' has a non-finite mass")
-        if mass < 0 or (mass == 0 and name not in allow_zero):
+        massless_ok = name in allow_zero or moved_by.get(name, "fixed") == "fixed"
+        if mass < 0 or (mass == 0 and not massless_ok):
             raise InvalidURDF(f"robot: link '{name}' has mass {mass} kg; a link mass must be > 0")
         inertia = np.asarray(inertial.inertia if inertial.inertia is not None else np.zeros((3, 3)))
         if not np.all(np.isfinite(inertia)):
@@ -125,6 +132,8 @@ class RobotModel:
     Args:
         source: a :class:`RobotSource` or a robot spec (see :func:`bracing.robots.resolve_robot`).
         hand_frame: name of the hand frame (the task point of Eq. 24, r_4 in the paper).
+        hand_point_m: offset [m] of the hand point in the hand frame (a pen tip held by a tool
+            flange); a non-zero offset adds the frame ``hand_point``.
         braces: the brace points (p of them, p >= 0), r_i of Eq. 3.
         payload_frame: frame at which the payload point mass sits; ``None`` uses the hand frame.
         locked_joints: joint names to lock at their neutral value (e.g. gripper fingers).
@@ -139,6 +148,7 @@ class RobotModel:
         payload_frame: str | None = None,
         locked_joints: Sequence[str] = (),
         load_visuals: bool = False,
+        hand_point_m: Sequence[float] = (0.0, 0.0, 0.0),
     ) -> None:
         src = resolve_robot(source) if isinstance(source, str) else source
         self.source = src
@@ -154,6 +164,9 @@ class RobotModel:
         except (ValueError, RuntimeError) as exc:
             msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             raise InvalidURDF(f"robot: URDF '{src.name}' does not parse: {msg}") from None
+        if src.srdf_path is not None:
+            with contextlib.suppress(Exception), _quiet_stderr():
+                pin.loadReferenceConfigurations(model, str(src.srdf_path), False)
         self.visual_model: pin.GeometryModel | None = None
         if locked_joints:
             ids = []
@@ -180,8 +193,23 @@ class RobotModel:
         if model.nv < 1:
             raise InvalidURDF(f"robot: '{src.name}' has no moving joint")
         self.model = model
+        rc = model.referenceConfigurations
+        #: the robot's reference configuration ``default`` from its SRDF [rad], or None
+        self.reference_q: np.ndarray | None = (
+            np.array(rc["default"], dtype=float) if "default" in rc else None)
         self.hand_frame = hand_frame
         self.hand_fid = self._frame_id(hand_frame, "hand_frame")
+        offset = np.asarray(hand_point_m, dtype=float)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise InvalidParameter(f"hand.point_m: need 3 finite numbers in m, got {hand_point_m}")
+        if np.any(offset != 0.0):
+            hf = self.model.frames[self.hand_fid]
+            self.hand_fid = int(self.model.addFrame(pin.Frame(
+                "hand_point", hf.parentJoint, self.hand_fid,
+                hf.placement * pin.SE3(np.eye(3), offset), pin.FrameType.OP_FRAME)))
+        if self.model.frames[self.hand_fid].parentJoint == 0:
+            raise InvalidFrame(
+                f"hand_frame: '{hand_frame}' is on the fixed base; no joint moves it")
         self.brace_specs = tuple(braces)
         self.brace_fids: list[int] = []
         for k, spec in enumerate(self.brace_specs):
@@ -223,8 +251,17 @@ class RobotModel:
     def _brace_frame(self, spec: BracePointSpec, k: int) -> int:
         if (spec.frame is None) == (spec.link is None):
             raise InvalidParameter(f"braces[{k}]: give either 'frame' or 'link' (with 'point_m')")
+        offset = np.asarray(spec.point_m, dtype=float)
+        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+            raise InvalidParameter(
+                f"braces[{k}].point_m: need 3 finite numbers in m, got {list(spec.point_m)}")
         if spec.frame is not None:
             fid = self._frame_id(spec.frame, f"braces[{k}].frame")
+            if np.any(offset != 0.0):   # a point offset from an existing frame
+                ff = self.model.frames[fid]
+                fid = self.model.addFrame(pin.Frame(
+                    f"brace{k}_{spec.frame}", ff.parentJoint, fid,
+                    ff.placement * pin.SE3(np.eye(3), offset), pin.FrameType.OP_FRAME))
         else:
             assert spec.link is not None
             bodies = [f.name for f in self.model.frames if f.type == pin.FrameType.BODY]
@@ -234,7 +271,7 @@ class RobotModel:
                     f"links are {bodies}")
             parent = self.model.getFrameId(spec.link, pin.FrameType.BODY)
             pf = self.model.frames[parent]
-            place = pf.placement * pin.SE3(np.eye(3), np.asarray(spec.point_m, dtype=float))
+            place = pf.placement * pin.SE3(np.eye(3), offset)
             fname = f"brace{k}_{spec.link}"
             fid = self.model.addFrame(
                 pin.Frame(fname, pf.parentJoint, parent, place, pin.FrameType.OP_FRAME))

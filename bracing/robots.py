@@ -12,14 +12,25 @@ from bracing.errors import InvalidURDF
 #: the project's own robots folder (next to the package in a checkout)
 ROBOTS_DIR = Path(__file__).resolve().parent.parent / "robots"
 
-#: example-robot-data arms that scenarios may name, relative to ``.../share/example-robot-data/robots``
+#: example-robot-data (6.0) arms that scenarios may name, relative to
+#: ``.../share/example-robot-data/robots``
 ERD_ARMS = {
     "ur5": "ur_description/urdf/ur5_robot.urdf",
     "ur3": "ur_description/urdf/ur3_robot.urdf",
     "ur10": "ur_description/urdf/ur10_robot.urdf",
     "panda": "panda_description/urdf/panda.urdf",
     "kinova": "kinova_description/robots/kinova.urdf",
-    "iiwa": "iiwa_description/urdf/iiwa.urdf",
+    "xarm7": "xarm_description/urdf/xarm7.urdf",
+    "z1": "z1_description/urdf/z1.urdf",
+}
+
+#: their SRDF files with a ``default`` reference configuration (the IK seed when a scenario
+#: gives none); UR's SRDF has no group state
+ERD_SRDF = {
+    "panda": "panda_description/srdf/panda.srdf",
+    "kinova": "kinova_description/srdf/kinova.srdf",
+    "xarm7": "xarm_description/srdf/xarm7.srdf",
+    "z1": "z1_description/srdf/z1.srdf",
 }
 
 
@@ -31,11 +42,13 @@ class RobotSource:
         name: what the scenario called it.
         urdf_path: the URDF file.
         package_dirs: folders that ``package://`` mesh URIs are resolved against.
+        srdf_path: an SRDF with reference configurations (``default``), or None.
     """
 
     name: str
     urdf_path: Path
     package_dirs: tuple[Path, ...] = ()
+    srdf_path: Path | None = None
 
 
 def erd_share() -> Path:
@@ -67,7 +80,10 @@ def resolve_robot(spec: str) -> RobotSource:
         path = share / "example-robot-data" / "robots" / ERD_ARMS[name]
         if not path.is_file():
             raise InvalidURDF(f"robot: example-robot-data has no file {ERD_ARMS[name]} for '{name}'")
-        return RobotSource(name, path, (share,))
+        srdf = share / "example-robot-data" / "robots" / ERD_SRDF[name] if name in ERD_SRDF \
+            else None
+        return RobotSource(name, path, (share,), srdf if srdf is not None and srdf.is_file()
+                           else None)
     path = Path(spec).expanduser()
     if path.suffix.lower() == ".urdf" or path.exists():
         if not path.is_file():

@@ -36,7 +36,7 @@ class Brace:
     Attributes:
         frame: name of an existing frame at the brace point (or use ``link`` + ``point_m``).
         link: link that carries the brace point.
-        point_m: offset [m] of the point in the link frame.
+        point_m: offset [m] of the point in the coordinates of ``link`` (or of ``frame``).
         normal: surface normal n (3,) [-], towards the robot.
         surface_offset_m: d [m] of the plane n · r = d.
         initial_m: brace point position at t = 0 [m]: (y, z) for planar arms, (x, y, z) spatial.
@@ -45,6 +45,9 @@ class Brace:
         friction_K: sliding friction coefficient K [-] (Eq. 13), 0 <= K < 1.
         kp: K_p2y [N/m] of Eq. 24.
         kd: K_d2y [N·s/m] of Eq. 24.
+        axes: world axes (0 = x, 1 = y, 2 = z) on which the brace position term of Eq. 24
+            acts, always within the surface plane; empty: the hand's task axes (y for the
+            paper's arm, both surface directions for a spatial arm on a horizontal table).
     """
 
     frame: str | None = None
@@ -58,6 +61,7 @@ class Brace:
     friction_K: float = 0.1
     kp: float = 150.0
     kd: float = 75.0
+    axes: tuple[int, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -70,12 +74,15 @@ class Hand:
         kd: K_d4 [N·s/m].
         axes: world axes of the task (0 = x, 1 = y, 2 = z); empty: (1, 2) for an arm that moves
             in the y-z plane, (0, 1, 2) otherwise.
+        point_m: offset [m] of the hand point in ``hand_frame`` (e.g. a pen tip held off the
+            flange axis); zero: the frame's origin.
     """
 
     initial_m: Vec = (0.9, 0.5)
     kp: float = 300.0
     kd: float = 100.0
     axes: tuple[int, ...] = ()
+    point_m: Vec = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -181,9 +188,19 @@ class Scenario:
         output_dt_s: sampling interval of the outputs [s].
         lift_off: what a brace force below zero does: ``stop`` the run, or ``continue`` as a free
             arm that can touch down again.
+        lift_off_gap_m: with ``continue``, the height [m] a lifted brace point must rise above
+            its surface before the controller lets it go (Eq. 31 for it instead of Eq. 25);
+            below it a brief flight ends in a touch-down under the bracing controller.
         initial_q_rad: an explicit initial configuration [rad]; empty: inverse kinematics.
         ik_branch: for planar two-link segments, the side of the middle joint: ``up`` (above the
             chord, the paper's pose) or ``down``.
+        pseudo_inverse: the inverse of B in Eq. 23: ``moore_penrose`` (the paper's
+            B^+ = B^T (B B^T)^-1) or ``inertia_weighted`` (B^# = M B^T (B M B^T)^-1 =
+            C_q^T M_c^-1, whose force term loads the joints that move the brace points instead
+            of the lightest ones; for spatial arms with light wrists).
+        ik_seed_q_rad: the configuration [rad] whose nearest solution the inverse kinematics
+            of a spatial arm takes; empty: the robot's SRDF ``default``, else q = 0 (clipped
+            into the joint limits).
         braces, hand, target, motor, numerics: see their classes.
     """
 
@@ -198,8 +215,11 @@ class Scenario:
     duration_s: float = 30.0
     output_dt_s: float = 0.01
     lift_off: Literal["stop", "continue"] = "stop"
+    lift_off_gap_m: float = 1e-3
     initial_q_rad: tuple[float, ...] = ()
     ik_branch: Literal["up", "down"] = "up"
+    ik_seed_q_rad: tuple[float, ...] = ()
+    pseudo_inverse: Literal["moore_penrose", "inertia_weighted"] = "moore_penrose"
     braces: tuple[Brace, ...] = (Brace(frame="elbow", initial_m=(0.4, 0.0)),)
     hand: Hand = field(default_factory=Hand)
     target: Target = field(default_factory=Target)
@@ -219,6 +239,8 @@ class Scenario:
                 "(raise output_dt_s)")
         if self.payload_kg < 0:
             raise ScenarioError(f"payload_kg: must be >= 0 kg, got {self.payload_kg}")
+        if not self.lift_off_gap_m > 0:
+            raise ScenarioError(f"lift_off_gap_m: must be > 0 m, got {self.lift_off_gap_m}")
 
     def to_dict(self) -> dict[str, Any]:
         return _to_plain(dataclasses.asdict(self))
@@ -271,6 +293,14 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
                 return _convert(value, a, where)
             except ScenarioError as exc:
                 errors.append(str(exc))
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ScenarioError(f"{where}: must be finite, got {value!r}")
+        if isinstance(value, (list, tuple)):
+            bad = [v for v in value if isinstance(v, float) and not math.isfinite(v)]
+            if bad:
+                raise ScenarioError(f"{where}: must be finite, got {list(value)!r}")
+        if len(errors) == 1:   # one real alternative (X | None): its own, precise message
+            raise ScenarioError(errors[0])
         raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {value!r}")
     if origin is Literal:
         if value not in get_args(tp):

@@ -21,8 +21,8 @@ from bracing import kernel
 from bracing.constraint import BraceConstraint, PlaneSurface
 from bracing.control import BracingController, CircleTarget, FreeController, HandTask, PDGains
 from bracing.dynamics import CoupledDynamics, PainleveStop, StateTerms
-from bracing.errors import InvalidParameter, ScenarioError, UnreachableError
-from bracing.ik import IKTarget, solve_initial_pose
+from bracing.errors import InvalidParameter, ScenarioError, SingularBrace, UnreachableError
+from bracing.ik import IKTarget, chain_reach, solve_initial_pose
 from bracing.integrate import IntegratorStats, StepCollapse, dopri5
 from bracing.model import LWA, BracePointSpec, RobotModel
 from bracing.motor import DriveParameters
@@ -49,7 +49,8 @@ class SimulationResult:
         losses: running R i^2, viscous, friction loss and normal-force work (N, 4) [J].
         stop_reason: None for a complete run, else ``painleve``, ``lift_off`` or ``diverged``.
         stop_message: a one-line reason.
-        events: lift-off and touch-down events ({"t_s", "type", "brace"}).
+        events: contact events ({"t_s", "type", "brace"}), type ``lift_off``, ``touch_down`` or
+            ``released`` (the controller lets a lifted point go, ``lift_off_gap_m``).
         stats: integrator counters.
         wall_time_s: seconds spent integrating (without building the model).
     """
@@ -104,7 +105,7 @@ class Simulation:
         if robot is None:
             robot = RobotModel(sc.robot, sc.hand_frame, specs,
                                payload_frame=sc.payload_frame or None,
-                               locked_joints=sc.locked_joints)
+                               locked_joints=sc.locked_joints, hand_point_m=sc.hand.point_m)
         self.robot = robot
         robot.set_payload_mass(sc.payload_kg)
         n = robot.n
@@ -157,14 +158,21 @@ class Simulation:
             else np.full(3, np.nan) for k, b in enumerate(sc.braces)]).reshape(-1, 3)
         self.fn_desired = np.array([b.fn_desired_N for b in sc.braces], dtype=float)
         self.brace_gains = [PDGains(b.kp, b.kd) for b in sc.braces]
-        select = np.zeros(3)
-        select[list(self.hand_axes)] = 1.0
-        self.brace_proj = np.array([np.diag(select) @ (np.eye(3) - np.outer(s.unit_normal,
-                                                                             s.unit_normal))
-                                    for s in surfaces]).reshape(-1, 3, 3)
+        projs = []
+        for k, (b, surf) in enumerate(zip(sc.braces, surfaces, strict=True)):
+            axes_k = tuple(b.axes) if b.axes else self.hand_axes
+            if any(a not in (0, 1, 2) for a in axes_k):
+                raise ScenarioError(
+                    f"braces[{k}].axes: axes are 0 (x), 1 (y), 2 (z); got {list(b.axes)}")
+            select = np.zeros(3)
+            select[list(axes_k)] = 1.0
+            # the brace position term of Eq. 24 acts within the surface, on the chosen axes
+            projs.append(np.diag(select) @ (np.eye(3) - np.outer(surf.unit_normal,
+                                                                 surf.unit_normal)))
+        self.brace_proj = np.array(projs).reshape(-1, 3, 3)
         self._dyn_cache: dict[tuple[int, ...], tuple[CoupledDynamics, Controller]] = {}
-        self._rates_cache: dict[tuple[int, ...], Callable[..., tuple[np.ndarray,
-                                                                      np.ndarray]]] = {}
+        self._rates_cache: dict[tuple[tuple[int, ...], tuple[int, ...]],
+                                Callable[..., tuple[np.ndarray, np.ndarray]]] = {}
         self.q0 = self.initial_pose()
 
     # ------------------------------------------------------------------------------ geometry
@@ -182,12 +190,59 @@ class Simulation:
             return arr
         raise ScenarioError(f"{field_name}: need 2 (planar) or 3 coordinates in m, got {vec}")
 
-    def initial_pose(self) -> np.ndarray:
+    def check_surfaces(self) -> None:
+        """Refuse brace surfaces that a brace point can never lie on (or never move along).
+
+        A planar arm moves its points in its plane only, so a normal perpendicular to that
+        plane leaves C(q) of Eq. 2 constant (dC/dq = 0). And a plane farther from the first
+        joint than the links up to the brace point reach cannot be touched at all.
+        """
+        robot = self.robot
+        for k, (surf, fid) in enumerate(zip(self.surfaces, robot.brace_fids, strict=True)):
+            label = robot.brace_specs[k].label
+            un = surf.unit_normal
+            if self.plane_rows is not None and np.linalg.norm(un[list(self.plane_rows)]) < 1e-9:
+                plane = "-".join("xyz"[r] for r in self.plane_rows)
+                raise SingularBrace(
+                    f"braces[{k}].normal: {list(surf.normal)} is perpendicular to the arm's "
+                    f"{plane} plane of motion; no joint moves brace point '{label}' along it")
+            dist = abs(surf.residual(self._plane_origin)) / float(np.linalg.norm(surf.n))
+            reach = chain_reach(robot, None, fid)
+            if dist > reach + 1e-9:
+                raise UnreachableError(
+                    f"braces[{k}]: brace point '{label}' cannot be on its surface n·r = d: the "
+                    f"plane is {dist:.3f} m from the first joint, the point reaches "
+                    f"{reach:.3f} m at most")
+
+    def ik_seed(self) -> np.ndarray | None:
+        """Seed of the spatial inverse kinematics: ``ik_seed_q_rad``, else the SRDF default."""
         sc, robot = self.scenario, self.robot
+        if sc.ik_seed_q_rad:
+            seed = np.asarray(sc.ik_seed_q_rad, dtype=float)
+            if seed.shape != (robot.n,):
+                raise ScenarioError(
+                    f"ik_seed_q_rad: need {robot.n} angles for robot '{robot.source.name}', got "
+                    f"{len(seed)}")
+            return seed
+        return robot.reference_q
+
+    def initial_pose(self) -> np.ndarray:
+        """q(0) [rad]: ``initial_q_rad``, or inverse kinematics from the initial brace points
+        and hand position (docs/assumptions.md, decision 7)."""
+        sc, robot = self.scenario, self.robot
+        if self.braced:
+            self.check_surfaces()
         if sc.initial_q_rad:
             q0 = np.asarray(sc.initial_q_rad, dtype=float)
             if q0.shape != (robot.n,):
                 raise ScenarioError(f"initial_q_rad: need {robot.n} angles, got {len(q0)}")
+            lo, hi = robot.model.lowerPositionLimit, robot.model.upperPositionLimit
+            out = [j for j in range(robot.n) if not lo[j] - 1e-9 <= q0[j] <= hi[j] + 1e-9]
+            if out:
+                j = out[0]
+                raise ScenarioError(
+                    f"initial_q_rad[{j}]: {q0[j]:.4g} rad is outside the limits "
+                    f"[{lo[j]:.4g}, {hi[j]:.4g}] of joint '{robot.model.names[j + 1]}'")
         else:
             targets = []
             for k, (b, fid) in enumerate(zip(sc.braces, robot.brace_fids, strict=True)):
@@ -196,25 +251,39 @@ class Simulation:
                         raise ScenarioError(f"braces[{k}].initial_m: needed to place the arm")
                     continue
                 pos = self.world_point(b.initial_m, f"braces[{k}].initial_m")
+                if self.braced:
+                    off = self.surfaces[k].residual(pos) / np.linalg.norm(self.surfaces[k].n)
+                    if abs(off) > 1e-9:
+                        raise UnreachableError(
+                            f"braces[{k}].initial_m: {np.round(pos, 4).tolist()} is "
+                            f"{off:+.4g} m off its surface n·r = d; a brace starts on it")
                 targets.append(IKTarget(f"braces[{k}].initial_m", fid, pos))
             hand0 = self.world_point(sc.hand.initial_m, "hand.initial_m")
             targets.append(IKTarget("hand.initial_m", robot.hand_fid, hand0))
-            if self.braced:
-                for k, t in enumerate(targets[:-1]):
-                    off = self.surfaces[k].residual(t.position) / np.linalg.norm(
-                        self.surfaces[k].n)
-                    if abs(off) > 1e-9:
-                        raise UnreachableError(
-                            f"braces[{k}].initial_m: {np.round(t.position, 4).tolist()} is "
-                            f"{off:+.4g} m off its surface n·r = d; a brace starts on it")
-            q0 = solve_initial_pose(robot, targets, self.plane_rows, sc.ik_branch)
+            q0 = solve_initial_pose(robot, targets, self.plane_rows, sc.ik_branch,
+                                    seed=self.ik_seed())
         if self.braced:
+            pin.computeJointJacobians(robot.model, robot.data, q0)
+            pin.updateFramePlacements(robot.model, robot.data)
             for k, fid in enumerate(robot.brace_fids):
-                off = self.surfaces[k].residual(robot.frame_position(q0, fid)) / np.linalg.norm(
-                    self.surfaces[k].n)
+                surf = self.surfaces[k]
+                off = surf.residual(robot.data.oMf[fid].translation) / np.linalg.norm(surf.n)
                 if abs(off) > 1e-6:
                     raise UnreachableError(
                         f"braces[{k}]: the brace point is {off:+.4g} m off its surface at t = 0")
+                Cq = surf.unit_normal @ pin.getFrameJacobian(robot.model, robot.data, fid,
+                                                             LWA)[:3]
+                if np.linalg.norm(Cq) < 1e-9:
+                    raise SingularBrace(
+                        f"braces[{k}]: at the initial pose no joint moves brace point "
+                        f"'{robot.brace_specs[k].label}' along its surface normal")
+            if robot.p > 1:
+                Cq_all = np.array([self.surfaces[k].unit_normal @ robot.frame_jacobian(q0, fid)
+                                   for k, fid in enumerate(robot.brace_fids)])
+                if np.linalg.matrix_rank(Cq_all, tol=1e-9) < robot.p:
+                    raise SingularBrace(
+                        "braces: at the initial pose the brace constraints are dependent "
+                        "(dC/dq has rank < p); their forces cannot be set one by one")
         return q0
 
     # ------------------------------------------------------------------------- active sets
@@ -229,7 +298,8 @@ class Simulation:
                 ctrl: Controller = BracingController(
                     self.hand_task, self.fn_desired[list(active)],
                     self.brace_targets[list(active)], [self.brace_gains[k] for k in active],
-                    self.brace_proj[list(active)], self.drive.Kv)
+                    self.brace_proj[list(active)], self.drive.Kv,
+                    weighted=self.scenario.pseudo_inverse == "inertia_weighted")
             else:
                 dyn = CoupledDynamics(self.robot, self.drive, None)
                 ctrl = FreeController(self.hand_task, self.drive.Kv)
@@ -238,7 +308,19 @@ class Simulation:
 
     # ------------------------------------------------------------------------------- run
     def run(self, progress: Callable[[float], None] | None = None) -> SimulationResult:
-        """Integrate from 0 to ``duration_s``; ``progress(t)`` is called at every output time."""
+        """Integrate from 0 to ``duration_s``; ``progress(t)`` is called at every output time.
+
+        The contact is unilateral. When the force f_n of a brace point in contact would fall
+        below 0 N it lifts off; a lifted point whose gap to its surface falls below 0 touches
+        down with a plastic impact. Both times are located to 1e-9 s inside the integration
+        step (the step is re-integrated, regula falsi on f_n or the gap), and the samples after
+        the event are recomputed with the new contact set. With ``lift_off = "stop"`` the run
+        ends at the first lift-off. With ``"continue"`` the arm moves on with the points still
+        in contact; the controller keeps bracing a lifted point (so a brief flight ends in a
+        touch-down, not in a chatter of switches) until it has risen ``lift_off_gap_m`` above
+        its surface, and from then on it is the free arm of Eq. 31 for that point, until it
+        touches down again.
+        """
         sc, n, p = self.scenario, self.robot.n, self.robot.p
         num = sc.numerics
         n_out = int(round(sc.duration_s / sc.output_dt_s))
@@ -246,14 +328,20 @@ class Simulation:
         nq = 3 * n
         y0 = np.zeros(nq + n + 4)
         y0[:n] = self.q0
-        active: list[tuple[int, ...]] = [tuple(range(p)) if self.braced else ()]
+        all_points = tuple(range(p)) if self.braced else ()
+        # mode = (points in contact, points the controller braces), contact within control
+        mode: list[tuple[tuple[int, ...], tuple[int, ...]]] = [(all_points, all_points)]
+        fun = [self.rates_function(all_points)]
         events: list[dict[str, Any]] = []
         last_fn: list[np.ndarray] = [np.zeros(0)]
 
+        def set_mode(contact: tuple[int, ...], control: tuple[int, ...]) -> None:
+            mode[0] = (contact, control)
+            fun[0] = self.rates_function(contact, control)
+
         def rhs(t: float, y: np.ndarray) -> np.ndarray:
             out = np.empty(y.shape)
-            last_fn[0] = self.rates_function(active[0])(t, y[:n], y[n:2 * n], y[2 * n:nq],
-                                                         out)[0]
+            last_fn[0] = fun[0](t, y[:n], y[n:2 * n], y[2 * n:nq], out)[0]
             return out
 
         N = len(t_out)
@@ -268,22 +356,26 @@ class Simulation:
         reached = [0]
 
         scratch = np.empty_like(y0)
+        hand_data = self.robot.model.createData()
 
         def on_sample(k: int, t: float, y: np.ndarray) -> None:
             q, dq, i = y[:n], y[n:2 * n], y[2 * n:nq]
-            fn, v = self.rates(active[0], t, q, dq, i, scratch)
-            dyn = self.system(active[0])[0]
+            contact = mode[0][0]
+            fn, v = fun[0](t, q, dq, i, scratch)
+            model = self.robot.model
+            pin.framesForwardKinematics(model, hand_data, q)
             rec["q"][k], rec["dq"][k], rec["i"][k], rec["v"][k] = q, dq, i, v
             if self.braced:
                 full = np.zeros(p)
-                full[list(active[0])] = fn
+                full[list(contact)] = fn
                 rec["fn"][k] = full
-            rec["hand"][k] = dyn.data.oMf[self.robot.hand_fid].translation
+            rec["hand"][k] = hand_data.oMf[self.robot.hand_fid].translation
             rec["hand_d"][k] = self.target.position(t)[0]
+            rec["constraint"][k] = np.nan
             for j, fid in enumerate(self.robot.brace_fids):
-                r = pin.updateFramePlacement(dyn.model, dyn.data, fid).translation
+                r = hand_data.oMf[fid].translation
                 rec["brace"][k, j] = r
-                if j in active[0]:
+                if j in contact:
                     rec["constraint"][k, j] = self.surfaces[j].residual(r) / np.linalg.norm(
                         self.surfaces[j].n)
             rec["energy_in"][k] = y[nq:nq + n]
@@ -292,36 +384,163 @@ class Simulation:
             if progress is not None:
                 progress(t)
 
+        # ---- unilateral contact: event functions, location, re-integration of a step
+        def force_at(m: tuple[tuple[int, ...], tuple[int, ...]], t: float, y: np.ndarray
+                     ) -> np.ndarray:
+            if not m[0]:
+                return np.zeros(0)
+            return self.rates(m[0], t, y[:n], y[n:2 * n], y[2 * n:nq], scratch, m[1])[0]
+
+        def gap_at(k: int, y: np.ndarray) -> float:
+            r = self.robot.frame_position(y[:n], self.robot.brace_fids[k])
+            return self.surfaces[k].residual(r) / float(np.linalg.norm(self.surfaces[k].n))
+
+        armed: set[int] = set()   # lifted points that have risen above TOUCH_GAP_M
+
+        def touch_value(k: int, y: np.ndarray) -> float:
+            """Touch-down event function [m] of lifted point k: its gap, or, until it has
+            risen above TOUCH_GAP_M since its lift-off, the gap + TOUCH_GAP_M (a hysteresis
+            that keeps a point leaving at zero gap from touching down at once)."""
+            g = gap_at(k, y)
+            return g if k in armed else g + TOUCH_GAP_M
+
+        def release_value(k: int, y: np.ndarray) -> float:
+            """Release event function [m] of a lifted point the controller still braces."""
+            return sc.lift_off_gap_m - gap_at(k, y)
+
+        def event_value(m: tuple[tuple[int, ...], tuple[int, ...]], t: float, y: np.ndarray
+                        ) -> float:
+            """min over the points of f_n [N] (in contact), of the touch-down function [m]
+            (lifted) and of the release function [m] (lifted, still braced by the controller):
+            an event happens where it crosses 0 from above."""
+            vals = [float(np.min(force_at(m, t, y)))] if m[0] else []
+            vals += [touch_value(k, y) for k in range(p) if k not in m[0]]
+            vals += [release_value(k, y) for k in m[1] if k not in m[0]]
+            return min(vals) if vals else np.inf
+
+        def advance(m: tuple[tuple[int, ...], tuple[int, ...]], ta: float, ya: np.ndarray,
+                    tb: float, record: bool) -> np.ndarray:
+            """Integrate in mode ``m`` from (ta, ya) to tb; optionally re-record the output
+            samples in (ta, tb]."""
+            if tb <= ta:
+                return ya.copy()
+            ks = (list(range(int(np.searchsorted(t_out, ta, side="right")),
+                             int(np.searchsorted(t_out, tb, side="right")))) if record else [])
+            times = np.array([ta] + [float(t_out[k]) for k in ks] + [tb])
+            if len(times) > 2 and times[-2] == tb:
+                times = times[:-1]
+            end = [ya]
+            saved = mode[0]
+            set_mode(*m)
+
+            def sample(j: int, t: float, y: np.ndarray) -> None:
+                if 1 <= j <= len(ks):
+                    on_sample(ks[j - 1], t, y)
+                if j == len(times) - 1:
+                    end[0] = y.copy()
+
+            try:
+                dopri5(rhs, ya, times, rtol=num.rtol, atol=num.atol, max_step=num.max_step_s,
+                       on_sample=sample, stats=None)
+            finally:
+                set_mode(*saved)
+            return end[0]
+
+        def locate(m: tuple[tuple[int, ...], tuple[int, ...]], ta: float, ya: np.ndarray,
+                   tb: float, gb: float) -> tuple[float, np.ndarray]:
+            """Event time in (ta, tb] by the Illinois variant of regula falsi, and the state."""
+            ga = event_value(m, ta, ya)
+            if not ga > 0.0:
+                return ta, ya.copy()
+            lo, hi, glo, ghi = ta, tb, ga, gb
+            y_hi = None
+            side = 0
+            for _ in range(60):
+                tm = hi - ghi * (hi - lo) / (ghi - glo) if ghi != glo else 0.5 * (lo + hi)
+                if not lo < tm < hi:
+                    tm = 0.5 * (lo + hi)
+                ym = advance(m, ta, ya, tm, record=False)
+                gm = event_value(m, tm, ym)
+                if gm > 0.0:
+                    lo, glo = tm, gm
+                    if side == -1:
+                        ghi *= 0.5
+                    side = -1
+                else:
+                    hi, ghi, y_hi = tm, gm, ym
+                    if side == 1:
+                        glo *= 0.5
+                    side = 1
+                if hi - lo < 1e-9:
+                    break
+            if y_hi is None:
+                y_hi = advance(m, ta, ya, hi, record=False)
+            return hi, y_hi
+
+        window: list[Any] = [0.0, y0.copy()]   # start of the last accepted step, its state
+
+        def events_at(m: tuple[tuple[int, ...], tuple[int, ...]], t: float, y: np.ndarray,
+                      fn: np.ndarray | None = None, tol_n: float = 0.0, tol_m: float = 0.0
+                      ) -> tuple[list[int], list[int], list[int]]:
+            """(lift-offs, touch-downs, releases) whose event function is below the tolerance."""
+            contact, control = m
+            if fn is None:
+                fn = force_at(m, t, y)
+            up = [contact[j] for j in range(len(contact)) if fn[j] < tol_n]
+            down = [k for k in range(p) if k not in contact and touch_value(k, y) < tol_m]
+            rel = [k for k in control if k not in contact and k not in down
+                   and release_value(k, y) < tol_m]
+            return up, down, rel
+
         def on_step(t: float, y: np.ndarray) -> np.ndarray | None:
             if not self.braced:
                 return None
-            cur = active[0]
-            fn = last_fn[0]
-            lifted = [cur[j] for j in range(len(cur)) if fn.size and fn[j] < 0.0]
-            if lifted:
-                for k in lifted:
-                    events.append({"t_s": float(t), "type": "lift_off", "brace": k})
-                if sc.lift_off == "stop":
-                    raise _LiftOff(f"lift-off: brace {lifted} force went below 0 N at "
-                                   f"t = {t:.4f} s")
-                active[0] = tuple(k for k in cur if k not in lifted)
-                return y.copy()
-            # touch-down of lifted points: plastic impact, then back in contact
-            down = []
+            fn_end = last_fn[0]                   # f_n at (t, y): the step's last stage
+            if len(mode[0][0]) == p and fn_end.min() >= 0.0:
+                window[0], window[1] = t, y
+                return None                       # the usual case: every point stays down
+            ta, ya = window
+            replaced = None
+            for it in range(16):                  # the events inside this step, in turn
+                if not any(events_at(mode[0], t, y, None if it else fn_end)):
+                    break
+                contact, control = mode[0]
+                te, ye = locate(mode[0], ta, ya, t, event_value(mode[0], t, y))
+                up, down, rel = events_at(mode[0], te, ye, tol_n=1e-9, tol_m=1e-12)
+                if not (up or down or rel):       # numerical corner: take the end's events
+                    up, down, rel = events_at(mode[0], t, y, None if it else fn_end)
+                for k in up:
+                    events.append({"t_s": float(te), "type": "lift_off", "brace": int(k)})
+                if up and sc.lift_off == "stop":
+                    keep = int(np.searchsorted(t_out, te + 1e-12, side="right")) - 1
+                    reached[0] = max(0, min(reached[0], keep))
+                    raise _LiftOff(f"lift-off: brace {up} force went below 0 N at "
+                                   f"t = {te:.6f} s")
+                new = tuple(k for k in contact if k not in up)
+                armed.difference_update(up)
+                if down:
+                    armed.difference_update(down)
+                    new = tuple(sorted(new + tuple(down)))
+                    ye = ye.copy()
+                    ye[n:2 * n] = self._impact(ye[:n], ye[n:2 * n], list(new))
+                    for k in down:
+                        events.append({"t_s": float(te), "type": "touch_down",
+                                       "brace": int(k)})
+                for k in rel:   # risen lift_off_gap_m: the controller lets the point go
+                    events.append({"t_s": float(te), "type": "released", "brace": int(k)})
+                new_control = tuple(sorted((set(control) - set(rel)) | set(new)))
+                y = advance((new, new_control), te, ye, t, record=True)
+                set_mode(new, new_control)
+                replaced = y
+                ta, ya = te, ye
+            # arm the touch-down of points that have risen clear of their surface
             for k in range(p):
-                if k in cur:
-                    continue
-                r = self.robot.frame_position(y[:n], self.robot.brace_fids[k])
-                if self.surfaces[k].residual(r) < 0.0:
-                    down.append(k)
-            if not down:
-                return None
-            y = y.copy()
-            y[n:2 * n] = self._impact(y[:n], y[n:2 * n], down)
-            active[0] = tuple(sorted(cur + tuple(down)))
-            for k in down:
-                events.append({"t_s": float(t), "type": "touch_down", "brace": k})
-            return y
+                if k not in mode[0][0] and k not in armed and gap_at(k, y) > TOUCH_GAP_M:
+                    armed.add(k)
+            window[0], window[1] = t, y
+            if replaced is not None:
+                last_fn[0] = force_at(mode[0], t, y)
+            return replaced
 
         stats = IntegratorStats()
         stop_reason, stop_message = None, ""
@@ -345,23 +564,62 @@ class Simulation:
             wall_time_s=wall, hand_axes=self.hand_axes)
 
     def rates(self, active: tuple[int, ...], t: float, q: np.ndarray, dq: np.ndarray,
-              i: np.ndarray, out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+              i: np.ndarray, out: np.ndarray, control: tuple[int, ...] | None = None
+              ) -> tuple[np.ndarray, np.ndarray]:
         """The closed-loop right-hand side, fused: Pinocchio terms, then one compiled call.
 
         Fills ``out`` with (dq, ddq, di/dt, v_j i_j, R i^2, (D + D_m) dq^2, friction loss,
-        normal-force work) and returns (f_n [N], v [V]). Same equations as
-        :meth:`CoupledDynamics.rates` with the controller's voltage, without building the
-        intermediate records.
+        normal-force work) and returns (f_n [N] of the points ``active`` in contact, v [V]).
+        Same equations as :meth:`CoupledDynamics.rates` with the controller's voltage, without
+        building the intermediate records. ``control`` (default: ``active``) is the set of
+        points the controller braces; it may hold points that have just lifted off.
         """
-        return self.rates_function(active)(t, q, dq, i, out)
+        return self.rates_function(active, control)(t, q, dq, i, out)
 
-    def rates_function(self, active: tuple[int, ...]) -> Callable[..., tuple[np.ndarray,
-                                                                              np.ndarray]]:
+    def rates_function(self, active: tuple[int, ...], control: tuple[int, ...] | None = None
+                       ) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
         """:meth:`rates` for one set of braces in contact, with every constant bound once."""
-        fn = self._rates_cache.get(active)
+        key = (active, active if control is None else control)
+        fn = self._rates_cache.get(key)
         if fn is None:
-            fn = self._rates_cache[active] = self._make_rates(active)
+            fn = self._rates_cache[key] = (self._make_rates(active) if key[0] == key[1]
+                                           else self._make_mixed_rates(*key))
         return fn
+
+    def _make_mixed_rates(self, active: tuple[int, ...], control: tuple[int, ...]
+                          ) -> Callable[..., tuple[np.ndarray, np.ndarray]]:
+        """Points in ``control`` but not in ``active`` have lifted off, and the controller
+        still braces them (Eq. 25 with their constraint rows) until they rise above
+        ``lift_off_gap_m``; the arm moves with the points ``active`` in contact only (Eq. 20-22).
+        Used only during such short flights, so it is composed from the readable classes."""
+        if not set(active) <= set(control):
+            raise InvalidParameter(f"contact set {active} must lie within control set {control}")
+        voltage = self.rates_function(control)
+        dyn = self.system(active)[0]
+        drv = self.drive
+        n = self.robot.n
+        scratch = np.empty(4 * n + 4)
+
+        def mixed_rates(t: float, q: np.ndarray, dq: np.ndarray, i: np.ndarray,
+                        out: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+            v = voltage(t, q, dq, i, scratch)[1].copy()
+            st = dyn.terms(q, dq)
+            ddq, fn = dyn.accelerations(st, drv.torque(i))
+            out[:n] = dq
+            out[n:2 * n] = ddq
+            out[2 * n:3 * n] = drv.current_rate(v, i, dq)
+            out[3 * n:4 * n] = v * i
+            out[4 * n] = np.sum(drv.R * i * i)
+            out[4 * n + 1] = np.sum(drv.D_total * dq * dq)
+            b = st.brace
+            if b is None:
+                out[4 * n + 2] = out[4 * n + 3] = 0.0
+            else:
+                out[4 * n + 2] = float(np.sum(b.K * fn * np.sum(b.slip_dir * b.rdot, axis=1)))
+                out[4 * n + 3] = float(np.sum(fn * b.P * b.Cdot))
+            return fn, v
+
+        return mixed_rates
 
     def _make_rates(self, active: tuple[int, ...]) -> Callable[..., tuple[np.ndarray,
                                                                            np.ndarray]]:
@@ -393,7 +651,8 @@ class Simulation:
         acc = np.empty((cons.p, 3))
         surface = (cons.normals, cons.unit_normals, cons.offsets, cons.P, cons.K, cons.width2,
                    dyn.alpha, dyn.beta2)
-        control = (ctrl._kp_proj, ctrl._kd_proj, ctrl.brace_targets, ctrl.fn_desired)
+        control = (ctrl._kp_proj, ctrl._kd_proj, ctrl.brace_targets, ctrl.fn_desired,
+                   ctrl.weighted)
         classical = pin.getFrameClassicalAcceleration
         braced, ratio = kernel.braced_rates, dyn.painleve_ratio
 
@@ -436,6 +695,11 @@ class _LiftOff(Exception):
 
 
 _NO_FORCE = np.zeros(0)
+
+#: a lifted brace point must rise this far [m] above its surface before a zero gap counts as a
+#: touch-down; until then it touches down at this depth (1 nm, far below the 1e-6 m residuals
+#: the tests accept)
+TOUCH_GAP_M = 1e-9
 
 
 def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None

@@ -17,13 +17,53 @@ def register(sub: Any) -> None:
     p.add_argument("scenario", help="scenario name or TOML/JSON file")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a scenario field (dotted keys, JSON values)")
-    p.add_argument("--robot", help="URDF path, robots/ name or example-robot-data arm")
-    p.add_argument("--brace", help="brace frame(s), comma separated")
-    p.add_argument("--hand", help="hand frame")
+    p.add_argument("--robot", help="URDF path, robots/ name or example-robot-data arm (ur5, panda)")
+    p.add_argument("--brace", metavar="POINT[,POINT...]",
+                   help="brace point(s), one per brace of the scenario: a frame name, or a link "
+                        "and an offset [m] in its frame as LINK+[x,y,z]")
+    p.add_argument("--hand", metavar="FRAME", help="hand frame, or FRAME+[x,y,z] for a point "
+                                                    "offset [m] in that frame")
     p.add_argument("--out", help="folder for timeseries.csv, summary.json, scenario.json")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
+
+
+def _split_points(text: str) -> list[str]:
+    """Split ``a,b+[0,0,0.1],c`` at the commas outside brackets."""
+    items, depth, cur = [], 0, ""
+    for ch in text:
+        if ch == "[":
+            depth += 1
+        elif ch == "]":
+            depth -= 1
+        if ch == "," and depth == 0:
+            items.append(cur.strip())
+            cur = ""
+        else:
+            cur += ch
+    items.append(cur.strip())
+    return items
+
+
+def _point(text: str, flag: str) -> tuple[str, list[float] | None]:
+    """``NAME`` -> (NAME, None); ``NAME+[x,y,z]`` -> (NAME, [x, y, z])."""
+    from bracing.errors import ScenarioError
+
+    name, plus, rest = text.partition("+")
+    name = name.strip()
+    if not name:
+        raise ScenarioError(f"{flag}: '{text}' names no frame or link")
+    if not plus:
+        return name, None
+    try:
+        offset = json.loads(rest)
+    except json.JSONDecodeError:
+        offset = None
+    if (not isinstance(offset, list) or len(offset) != 3
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in offset)):
+        raise ScenarioError(f"{flag}: '{text}' must be NAME or NAME+[x,y,z] (an offset in m)")
+    return name, [float(v) for v in offset]
 
 
 def robot_overrides(args: argparse.Namespace, n_braces: int) -> list[str]:
@@ -32,15 +72,25 @@ def robot_overrides(args: argparse.Namespace, n_braces: int) -> list[str]:
     if args.robot:
         out.append(f"robot={json.dumps(args.robot)}")
     if args.hand:
-        out.append(f"hand_frame={json.dumps(args.hand)}")
+        name, offset = _point(args.hand, "--hand")
+        out.append(f"hand_frame={json.dumps(name)}")
+        out.append(f"hand.point_m={json.dumps(offset or [0.0, 0.0, 0.0])}")
     if args.brace:
-        frames = [f.strip() for f in args.brace.split(",") if f.strip()]
-        if len(frames) != n_braces:
+        points = [f for f in _split_points(args.brace) if f]
+        if len(points) != n_braces:
             from bracing.errors import ScenarioError
 
             raise ScenarioError(
-                f"--brace: the scenario has {n_braces} brace point(s), got {len(frames)} frames")
-        out += [f"braces.{k}.frame={json.dumps(f)}" for k, f in enumerate(frames)]
+                f"--brace: the scenario has {n_braces} brace point(s), got {len(points)}: "
+                f"{points}")
+        for k, text in enumerate(points):
+            name, offset = _point(text, "--brace")
+            if offset is None:   # an existing frame
+                out += [f"braces.{k}.frame={json.dumps(name)}", f"braces.{k}.link=null",
+                        f"braces.{k}.point_m=[0.0,0.0,0.0]"]
+            else:                # a point on a link
+                out += [f"braces.{k}.frame=null", f"braces.{k}.link={json.dumps(name)}",
+                        f"braces.{k}.point_m={json.dumps(offset)}"]
     return out
 
 
