@@ -54,6 +54,17 @@ def settle_time(t: np.ndarray, err: np.ndarray, bound: float) -> float:
     return float(t[k + 1]) if k + 1 < len(t) else float("inf")
 
 
+def _fn_error_after(result: SimulationResult, t_from: float) -> float | None:
+    """max |f_n - f_nd| [N] over t >= t_from and the samples where that brace is in contact
+    (its constraint residual is recorded); None without braces or contact samples."""
+    if not result.p:
+        return None
+    fnd = np.array([b.fn_desired_N for b in result.scenario.braces])[None, :]
+    mask = (result.t >= t_from)[:, None] & np.isfinite(result.constraint)
+    err = np.abs(result.fn - fnd)[mask]
+    return float(np.max(err)) if err.size else None
+
+
 def summarize(result: SimulationResult) -> dict[str, Any]:
     """Headline numbers of a run, all SI."""
     sc = result.scenario
@@ -73,10 +84,7 @@ def summarize(result: SimulationResult) -> dict[str, Any]:
         "max_hand_error_after_3s_m": bound_after(result.t, e, 3.0),
         "mean_fn_N": float(np.mean(result.fn[:, 0])) if result.p else None,
         "fn_mean_N": np.mean(result.fn, axis=0).tolist() if result.p else [],
-        "max_fn_error_after_1s_N": (
-            float(np.max(np.abs(result.fn[result.t >= 1.0]
-                                - np.array([b.fn_desired_N for b in sc.braces])[None, :])))
-            if result.p and result.t[-1] >= 1.0 else None),
+        "max_fn_error_after_1s_N": _fn_error_after(result, 1.0),
         "max_constraint_violation_m": (float(np.nanmax(np.abs(result.constraint)))
                                        if result.p and np.isfinite(result.constraint).any()
                                        else None),

@@ -107,6 +107,8 @@ class ReplayRun:
         mode: ``"braced"``, ``"free"`` or ``""`` (unknown).
         brace_offsets_m: per brace, the brace point in its frame [m], shape (3,); default: the
             frame origins (empty tuple).
+        hand_point_m: the hand point in the hand frame [m] (a stylus tip), shape (3,).
+        locked_joints: joints the run held at their neutral value (removed from q).
     """
 
     label: str
@@ -123,9 +125,13 @@ class ReplayRun:
     target_normal: np.ndarray = field(default_factory=lambda: np.array([1.0, 0.0, 0.0]))
     mode: str = ""
     brace_offsets_m: tuple[np.ndarray, ...] = ()
+    hand_point_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    locked_joints: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         put = object.__setattr__
+        put(self, "hand_point_m", _vec(self.hand_point_m, 3, "hand_point_m"))
+        put(self, "locked_joints", tuple(str(j) for j in self.locked_joints))
         t = np.asarray(self.t, dtype=float).reshape(-1)
         if t.size == 0 or not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
             raise InvalidParameter(
@@ -240,7 +246,7 @@ class ReplayRun:
             frames.append(str(frame))
             normal = numbers(f"braces[{j}].normal", brace["normal"], (3,))
             surfaces.append((normal, float(numbers(f"braces[{j}].offset_m", offset, (1,))[0])))
-            point = brace.get("point_m") if brace.get("frame") is None else None
+            point = brace.get("point_m")   # the point in the frame (or link) [m]
             offsets.append(np.zeros(3) if point is None else
                            numbers(f"braces[{j}].point_m", point, (3,)))
         p = _count_columns(cols, "fn")
@@ -271,6 +277,9 @@ class ReplayRun:
                 target_normal=normal,
                 mode=mode,
                 brace_offsets_m=tuple(offsets),
+                hand_point_m=numbers("hand.point_m", (sc.get("hand") or {}).get(
+                    "point_m", (0.0, 0.0, 0.0)), (3,)),
+                locked_joints=tuple(sc.get("locked_joints") or ()),
             )
         except InvalidParameter as exc:
             raise ReplayError(f"replay: {folder}: {exc}") from None
@@ -357,7 +366,7 @@ class _Robot:
 
 
 @lru_cache(maxsize=8)
-def _load_robot(spec: str) -> _Robot:
+def _load_robot(spec: str, locked_joints: tuple[str, ...] = ()) -> _Robot:
     source = resolve_robot(spec)
     dirs = [str(d) for d in source.package_dirs]
     try:
@@ -367,6 +376,12 @@ def _load_robot(spec: str) -> _Robot:
     except (ValueError, RuntimeError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InvalidURDF(f"robot: cannot load '{spec}' with its visuals ({first})") from None
+    if locked_joints:   # as the simulation did: held at their neutral value
+        missing = [j for j in locked_joints if not model.existJointName(j)]
+        if missing:
+            raise InvalidFrame(f"locked_joints: no joint {missing} in robot '{spec}'")
+        ids = [model.getJointId(j) for j in locked_joints]
+        model, visual = pin.buildReducedModel(model, visual, ids, pin.neutral(model))
     return _Robot(model, visual)
 
 
@@ -404,7 +419,7 @@ class ReplayFrames:
 
 def replay_frames(run: ReplayRun, fps: float = DEFAULT_FPS) -> ReplayFrames:
     """Resample a run (:func:`resample`) and compute its forward kinematics per frame."""
-    robot = _load_robot(run.robot)
+    robot = _load_robot(run.robot, run.locked_joints)
     model, vmodel = robot.model, robot.visual_model
     tf, qf, fnf = resample(run, fps)
     if qf.shape[1] != model.nq:
@@ -421,7 +436,8 @@ def replay_frames(run: ReplayRun, fps: float = DEFAULT_FPS) -> ReplayFrames:
     for k in range(n):
         pin.framesForwardKinematics(model, data, qf[k])
         pin.updateGeometryPlacements(model, data, vmodel, vdata)
-        hand[k] = data.oMf[hand_id].translation
+        hpose = data.oMf[hand_id]
+        hand[k] = hpose.rotation @ run.hand_point_m + hpose.translation
         for j, fid in enumerate(brace_ids):
             pose = data.oMf[fid]
             brace[k, j] = pose.rotation @ run.brace_offsets_m[j] + pose.translation

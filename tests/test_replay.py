@@ -403,3 +403,41 @@ def test_cli_simulates_a_scenario_and_its_free_twin(tmp_path: Path) -> None:
     assert cli.main(argv) == 0
     roots = {c["path"] for c in decoded_commands(out.read_text()) if c["type"] == "set_transform"}
     assert {f"/meshcat/{names[0]}_braced", f"/meshcat/{names[0]}_free"} <= roots
+
+
+# ----------------------------------------------------------------- spatial arms (issue 5 gaps)
+@pytest.mark.slow
+def test_spatial_replay_follows_the_stylus_tip_of_the_simulated_hand() -> None:
+    from bracing.replay import as_replay_run, replay_frames
+    from bracing.scenario import load_scenario
+    from bracing.simulate import simulate
+
+    res = simulate(load_scenario("ur5_table_braced", ["duration_s=0.3", "output_dt_s=0.1"]))
+    run = as_replay_run(res)
+    frames = replay_frames(run, fps=10.0)
+    assert frames.hand.shape == (4, 3)
+    np.testing.assert_allclose(frames.hand, res.hand, atol=1e-6)       # csv has 10 digits
+    np.testing.assert_allclose(frames.brace[:, 0], res.brace[:, 0], atol=1e-6)
+
+
+def test_replay_of_an_arm_with_locked_joints_uses_the_reduced_model() -> None:
+    import pinocchio as pin
+
+    from bracing.replay import ReplayRun, replay_frames
+    from bracing.robots import resolve_robot
+
+    src = resolve_robot("panda")
+    full = pin.buildModelFromUrdf(str(src.urdf_path))
+    fingers = tuple(n for n in full.names if "finger" in n)
+    assert len(fingers) == 2
+    q = np.tile(np.array([0.0, -0.3, 0.0, -2.0, 0.0, 1.6, 0.8]), (3, 1))
+    run = ReplayRun(label="panda", robot="panda", payload_kg=0.0, t=np.array([0.0, 0.5, 1.0]),
+                    q=q, fn=np.zeros((3, 0)), brace_frames=(), surfaces=(),
+                    hand_frame="panda_hand", target_center=np.array([0.5, 0.0, 0.4]),
+                    target_radius_m=0.1, locked_joints=fingers)
+    frames = replay_frames(run, fps=2.0)
+    reduced = pin.buildReducedModel(full, [full.getJointId(n) for n in fingers], pin.neutral(full))
+    data = reduced.createData()
+    pin.framesForwardKinematics(reduced, data, q[0])
+    np.testing.assert_allclose(frames.hand[0], data.oMf[reduced.getFrameId("panda_hand")]
+                               .translation, atol=1e-12)
