@@ -5,8 +5,8 @@ The arm moves in the world y-z plane (y horizontal, z up, gravity -z). Every joi
 Link i is a uniform rod of mass ``m_i`` [kg] and length ``l_i`` [m], centre of mass at mid-length,
 inertia ``m l^2 / 12`` [kg·m^2] about the axes perpendicular to it. Fixed frames (``<link>`` with a
 fixed joint) mark the tip of every link (``tip1`` ... ``tipn``); ``elbow`` is the tip of link 2,
-``wrist`` the tip of link n-1 (for n >= 4) and ``hand`` the tip of link n. A ``payload`` link sits at
-the hand; its mass in the file is nominal and is set at run time by the scenario.
+``wrist`` the tip of link n-1 (for n >= 4) and ``hand`` the tip of link n. A ``payload`` link sits
+at the hand; its mass in the file is nominal and is set at run time by the scenario.
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ def _rod(name: str, mass: float, length: float, rgba: str) -> str:
     <inertial>
       <origin xyz="0 0 {length / 2:.12g}" rpy="0 0 0"/>
       <mass value="{mass:.12g}"/>
-      <inertia ixx="{ixx:.12g}" iyy="{ixx:.12g}" izz="{AXIAL_INERTIA:.12g}" ixy="0" ixz="0" iyz="0"/>
+      <inertia ixx="{ixx:.12g}" iyy="{ixx:.12g}" izz="{AXIAL_INERTIA:.12g}"
+               ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
       <origin xyz="0 0 {length / 2:.12g}" rpy="0 0 0"/>
@@ -64,11 +65,11 @@ def planar_arm_urdf(
     """
     if len(masses) != len(lengths) or len(masses) < 2:
         raise InvalidParameter("masses/lengths: need two or more links, one mass per length")
-    for i, (m, l) in enumerate(zip(masses, lengths, strict=True), start=1):
+    for i, (m, length) in enumerate(zip(masses, lengths, strict=True), start=1):
         if not m > 0:
             raise InvalidParameter(f"masses[{i - 1}]: link mass must be > 0 kg, got {m}")
-        if not l > 0:
-            raise InvalidParameter(f"lengths[{i - 1}]: link length must be > 0 m, got {l}")
+        if not length > 0:
+            raise InvalidParameter(f"lengths[{i - 1}]: link length must be > 0 m, got {length}")
     if payload_kg < 0:
         raise InvalidParameter(f"payload_kg: must be >= 0 kg, got {payload_kg}")
     n = len(masses)

@@ -2,9 +2,10 @@
 A f_n = a - B tau of Eq. 1 and 15-19.
 
 Brace point i sits at r_i(q) (Eq. 3) on the plane C_i(r) = n_i · r - d_i = 0 (Eq. 2). Then
-dC_i/dr = n_i, dC_i/dq = n_i^T J_i (J_i the linear world Jacobian of Eq. 4), j_ci = J_i^T n_i / |n_i|
-(Eq. 5) and the drift of Eq. 12 is qd^T [d/dq (dC_i/dq)] qd = n_i · (dJ_i/dt qd), the classical
-acceleration of the point at zero joint acceleration. The sliding direction of Eq. 6,
+dC_i/dr = n_i, dC_i/dq = n_i^T J_i (J_i the linear world Jacobian of Eq. 4),
+j_ci = J_i^T n_i / |n_i| (Eq. 5) and the drift of Eq. 12 is
+qd^T [d/dq (dC_i/dq)] qd = n_i · (dJ_i/dt qd), the classical acceleration of the point at zero
+joint acceleration. The sliding direction of Eq. 6,
 rdot_i / |rdot_i|, is regularised near zero sliding speed as rdot_t / sqrt(|rdot_t|^2 + w^2) with
 rdot_t the velocity in the surface plane and w the regularisation width [m/s].
 """

@@ -3,7 +3,7 @@
 State x = (q, dq, i). With tau_m = K_m i, the mechanical rows of Eq. 22 read
 
     (M + J_m) ddq - (J_c^T - J_t^T K) f_n = tau_m - h - g - (D + D_m) dq      (Eq. 20)
-    (dC/dq^T) ddq                          = -drift - (2 alpha Cdot + beta^2 C)  (Eq. 12 + Baumgarte)
+    (dC/dq^T) ddq                          = -drift - (2 alpha Cdot + beta^2 C)  (Eq. 12, Baumgarte)
 
 and the electrical rows L di/dt = v - R i - K_m dq (Eq. 21). The saddle-point system is solved by
 its Schur complement, which is exactly Eq. 1: f_n = A^{-1} (a - B tau_m), then
@@ -83,7 +83,8 @@ class CoupledDynamics:
             if not (np.isfinite(val) and val >= 0):
                 raise InvalidParameter(f"numerics.{name}: must be >= 0 1/s, got {val}")
         if not 0 < painleve_ratio < 1:
-            raise InvalidParameter(f"numerics.painleve_ratio: must be in (0, 1), got {painleve_ratio}")
+            raise InvalidParameter(
+                f"numerics.painleve_ratio: must be in (0, 1), got {painleve_ratio}")
         self.robot = robot
         self.model = robot.model
         self.data = robot.model.createData()

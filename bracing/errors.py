@@ -4,7 +4,7 @@ from __future__ import annotations
 
 
 class BracingError(Exception):
-    """Base class of every error `bracing` raises on purpose (the CLI prints it without traceback)."""
+    """Base of every error `bracing` raises on purpose (the CLI prints it without traceback)."""
 
 
 class InvalidParameter(BracingError, ValueError):
@@ -31,4 +31,4 @@ class UnreachableError(BracingError, ValueError):
 
 
 class SingularBrace(BracingError, ValueError):
-    """The brace constraint is singular (no joint moves the brace point along its surface normal)."""
+    """The brace constraint is singular (no joint moves the brace point along its normal)."""

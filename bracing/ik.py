@@ -11,6 +11,7 @@ arms take the solution nearest the seed configuration.
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -81,7 +82,7 @@ def chain_reach(robot: RobotModel, fid_from: int | None, fid_to: int) -> float:
         start, first = data.oMf[fid_from].translation.copy(), model.frames[fid_from].parentJoint
     pts = [start] + [data.oMi[j].translation for j in _chain_joints(model, fid_to) if j > first]
     pts.append(data.oMf[fid_to].translation)
-    return float(sum(np.linalg.norm(b - a) for a, b in zip(pts[:-1], pts[1:], strict=True)))
+    return float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(pts)))
 
 
 def _reach_check(robot: RobotModel, targets: Sequence[IKTarget]) -> None:

@@ -64,7 +64,7 @@ def dopri5(
     on_step: Callable[[float, np.ndarray], np.ndarray | None] | None = None,
     stats: IntegratorStats | None = None,
 ) -> None:
-    """Integrate dy/dt = f(t, y) from t_out[0] and call ``on_sample(k, t_out[k], y)`` at each output.
+    """Integrate dy/dt = f(t, y) from t_out[0]; call ``on_sample(k, t_out[k], y)`` at each output.
 
     Args:
         f: right-hand side.

@@ -13,11 +13,12 @@ import math
 import numpy as np
 from numba import njit
 
-_opts = {"cache": True, "fastmath": False, "nogil": True}
+#: compile once, cache on disk, release the GIL (sweeps and tests run many processes)
+_jit = njit(cache=True, fastmath=False, nogil=True)
 
 
-@njit(**_opts)
-def brace_kinematics(normals, unit_normals, offsets, width2, r, Js, drift_vec, dq):  # type: ignore[no-untyped-def]
+@_jit
+def brace_kinematics(normals, unit_normals, offsets, width2, r, Js, drift_vec, dq):
     """Eq. 2-12 for p brace points on planes n_i · r = d_i.
 
     Args:
@@ -72,8 +73,8 @@ def brace_kinematics(normals, unit_normals, offsets, width2, r, Js, drift_vec, d
     return rdot, C, Cdot, Cq, Jt_T, drift, slip, slip_dir
 
 
-@njit(**_opts)
-def force_relation(Cq, Minv, Jt_T, K, P, bias, drift_total):  # type: ignore[no-untyped-def]
+@_jit
+def force_relation(Cq, Minv, Jt_T, K, P, bias, drift_total):
     """Eq. 15-19: B = Cq M^-1, M_c = B Cq^T, A = M_c P - B J_t^T K, a = B bias - drift.
 
     Args:
@@ -95,8 +96,8 @@ def force_relation(Cq, Minv, Jt_T, K, P, bias, drift_total):  # type: ignore[no-
     return B, a, A, Mc
 
 
-@njit(**_opts)
-def solve_force(A, a, B, tau):  # type: ignore[no-untyped-def]
+@_jit
+def solve_force(A, a, B, tau):
     """f_n [N] from Eq. 1: A f_n = a - B tau."""
     rhs = a - B @ tau
     if A.shape[0] == 1:
@@ -104,8 +105,8 @@ def solve_force(A, a, B, tau):  # type: ignore[no-untyped-def]
     return np.linalg.solve(A, rhs)
 
 
-@njit(**_opts)
-def painleve_margin(A, Mc, P):  # type: ignore[no-untyped-def]
+@_jit
+def painleve_margin(A, Mc, P):
     """(smallest eigenvalue real part of A, smallest eigenvalue of M_c P): A -> 0 is Painlevé."""
     if A.shape[0] == 1:
         return A[0, 0], Mc[0, 0] * P[0]
@@ -114,8 +115,8 @@ def painleve_margin(A, Mc, P):  # type: ignore[no-untyped-def]
     return np.min(np.linalg.eigvals(A.astype(np.complex128)).real), np.min(np.linalg.eigvalsh(sym))
 
 
-@njit(**_opts)
-def constrained_acceleration(Minv, tau, bias, Jc_T, Jt_T, K, fn):  # type: ignore[no-untyped-def]
+@_jit
+def constrained_acceleration(Minv, tau, bias, Jc_T, Jt_T, K, fn):
     """Eq. 20: ddq = (M + J_m)^-1 (tau - bias + (J_c^T - J_t^T K) f_n) [rad/s^2]."""
     g = tau - bias
     n, p = Jc_T.shape
@@ -125,8 +126,8 @@ def constrained_acceleration(Minv, tau, bias, Jc_T, Jt_T, K, fn):  # type: ignor
     return Minv @ g
 
 
-@njit(**_opts)
-def hand_torque(kp, kd, rd, drd, hand, hand_vel, J_hand):  # type: ignore[no-untyped-def]
+@_jit
+def hand_torque(kp, kd, rd, drd, hand, hand_vel, J_hand):
     """J_4^T [K_p4 (r_d - r) + K_d4 (dr_d - dr)] of Eq. 24 and 31 [N·m]; kp, kd (3,) per axis."""
     f = kp * (rd - hand) + kd * (drd - hand_vel)
     n = J_hand.shape[1]
@@ -137,8 +138,8 @@ def hand_torque(kp, kd, rd, drd, hand, hand_vel, J_hand):  # type: ignore[no-unt
     return out
 
 
-@njit(**_opts)
-def brace_torque(kp_proj, kd_proj, targets, r, rdot, Js):  # type: ignore[no-untyped-def]
+@_jit
+def brace_torque(kp_proj, kd_proj, targets, r, rdot, Js):
     """Brace term of Eq. 24: sum_i J_i^T [K_p P_i (r_di - r_i) - K_d P_i dr_i] [N·m]."""
     p, n = Js.shape[0], Js.shape[2]
     out = np.zeros(n)
@@ -150,8 +151,8 @@ def brace_torque(kp_proj, kd_proj, targets, r, rdot, Js):  # type: ignore[no-unt
     return out
 
 
-@njit(**_opts)
-def bracing_torque(B, a, A, fn_desired, p_vec):  # type: ignore[no-untyped-def]
+@_jit
+def bracing_torque(B, a, A, fn_desired, p_vec):
     """Eq. 23: tau = B^+ (a - A f_nd) + (I - B^+ B) p, B^+ = B^T (B B^T)^-1 [N·m]."""
     BBt = B @ B.T
     Bt = np.ascontiguousarray(B.T)
@@ -159,8 +160,8 @@ def bracing_torque(B, a, A, fn_desired, p_vec):  # type: ignore[no-untyped-def]
     return Bp @ (a - A @ fn_desired) + p_vec - Bp @ (B @ p_vec)
 
 
-@njit(**_opts)
-def bracing_torque_weighted(B, Cq, Mc, a, A, fn_desired, p_vec):  # type: ignore[no-untyped-def]
+@_jit
+def bracing_torque_weighted(B, Cq, Mc, a, A, fn_desired, p_vec):
     """Eq. 23 with the inertia-weighted inverse B^# = M B^T (B M B^T)^-1 = C_q^T M_c^-1 [N·m].
 
     Since B = C_q M^-1, B^# needs no M: tau = C_q^T M_c^-1 (a - A f_nd - B p) + p. It satisfies
@@ -173,8 +174,8 @@ def bracing_torque_weighted(B, Cq, Mc, a, A, fn_desired, p_vec):  # type: ignore
     return Cq.T @ lam + p_vec
 
 
-@njit(**_opts)
-def circle_target(center, ru, rv, omega, t):  # type: ignore[no-untyped-def]
+@_jit
+def circle_target(center, ru, rv, omega, t):
     """Eq. 26-27: r_d = c + cos(w t) rho u + sin(w t) rho v and its rate [m, m/s]."""
     c, s = math.cos(omega * t), math.sin(omega * t)
     rd = center + c * ru + s * rv
@@ -182,8 +183,8 @@ def circle_target(center, ru, rv, omega, t):  # type: ignore[no-untyped-def]
     return rd, drd
 
 
-@njit(**_opts)
-def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, target, t, hand,  # type: ignore[no-untyped-def]
+@_jit
+def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, target, t, hand,
                  J_hand, normals, unit_normals, offsets, P, K, width2, alpha, beta2, r, Js,
                  drift_vec, kp_proj, kd_proj, targets, fn_desired, weighted):
     """The whole right-hand side of a braced arm under the bracing controller (Eq. 1-25).
@@ -196,7 +197,7 @@ def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, targe
     """
     n = dq.shape[0]
     rd, drd = circle_target(target[0], target[1], target[2], target[3, 0], t)   # Eq. 26-27
-    rdot, C, Cdot, Cq, Jt_T, drift, slip, slip_dir = brace_kinematics(
+    rdot, C, Cdot, Cq, Jt_T, drift, _, slip_dir = brace_kinematics(
         normals, unit_normals, offsets, width2, r, Js, drift_vec, dq)
     bias = nle + Dtot * dq
     drift_total = drift + 2.0 * alpha * Cdot + beta2 * C          # Eq. 12 + Baumgarte
@@ -232,8 +233,8 @@ def braced_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, targe
     return fn, v, a_min, r_min
 
 
-@njit(**_opts)
-def free_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, target, t, hand,  # type: ignore[no-untyped-def]
+@_jit
+def free_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, target, t, hand,
                J_hand):
     """Right-hand side of the free arm under the Jacobian-transpose controller (Eq. 31).
 
@@ -256,8 +257,8 @@ def free_rates(out, Minv, nle, dq, i, Dtot, Km, R, invL, Kv, kp_h, kd_h, target,
     return v
 
 
-@njit(**_opts)
-def rk_stage(y, h, a_row, K, s, out):  # type: ignore[no-untyped-def]
+@_jit
+def rk_stage(y, h, a_row, K, s, out):
     """out = y + h sum_{j<s} a_row[j] K[j] (a Runge-Kutta stage point)."""
     for c in range(y.shape[0]):
         acc = 0.0
@@ -266,9 +267,9 @@ def rk_stage(y, h, a_row, K, s, out):  # type: ignore[no-untyped-def]
         out[c] = y[c] + h * acc
 
 
-@njit(**_opts)
-def rk_error(y, y_new, h, e_row, K, rtol, atol):  # type: ignore[no-untyped-def]
-    """RMS of the embedded error estimate h sum_j e_j K_j, scaled by atol + rtol max(|y|, |y_new|)."""
+@_jit
+def rk_error(y, y_new, h, e_row, K, rtol, atol):
+    """RMS of the embedded error estimate h sum_j e_j K_j over atol + rtol max(|y|, |y_new|)."""
     tot = 0.0
     m = y.shape[0]
     for c in range(m):

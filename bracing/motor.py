@@ -21,7 +21,8 @@ import numpy as np
 from bracing.errors import InvalidParameter
 
 
-def _vector(name: str, value: float | list[float] | np.ndarray, n: int, positive: bool) -> np.ndarray:
+def _vector(name: str, value: float | list[float] | np.ndarray, n: int,
+            positive: bool) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
         arr = np.full(n, float(arr))

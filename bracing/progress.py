@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import sys
 import time
+from typing import TextIO
 
 
 class ProgressLine:
     """Progress of one run over ``total`` units (simulated seconds), redrawn at most 10×/s."""
 
-    def __init__(self, label: str, total: float, stream=None) -> None:  # type: ignore[no-untyped-def]
+    def __init__(self, label: str, total: float, stream: TextIO | None = None) -> None:
         self.label, self.total = label, float(total)
         self.stream = stream or sys.stderr
         self.t0 = time.perf_counter()

@@ -431,8 +431,8 @@ def write_report(results: Mapping[str, Any], figures: Mapping[str, str],
     lines.append("")
     rows = comparison_rows(results)
     lines += ["## Paper vs this run", "",
-              "Difference = ours - paper; relative = ours / paper - 1. Every row that differs by more "
-              "than 20 % is explained in docs/differences.md of the repository.", ""]
+              "Difference = ours - paper; relative = ours / paper - 1. Every row that differs by "
+              "more than 20 % is explained in docs/differences.md of the repository.", ""]
     lines += [*comparison_markdown(rows), ""]
     placed: set[str] = set()
     sections = {

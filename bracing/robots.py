@@ -55,7 +55,8 @@ def erd_share() -> Path:
     """``<site-packages>/cmeel.prefix/share`` of example-robot-data (the ``package://`` root)."""
     share = Path(str(md.distribution("example-robot-data").locate_file("cmeel.prefix/share")))
     if not (share / "example-robot-data" / "robots").is_dir():
-        raise InvalidURDF(f"robot: example-robot-data is installed but has no robots folder at {share}")
+        raise InvalidURDF(
+            f"robot: example-robot-data is installed but has no robots folder at {share}")
     return share
 
 
@@ -79,7 +80,8 @@ def resolve_robot(spec: str) -> RobotSource:
         share = erd_share()
         path = share / "example-robot-data" / "robots" / ERD_ARMS[name]
         if not path.is_file():
-            raise InvalidURDF(f"robot: example-robot-data has no file {ERD_ARMS[name]} for '{name}'")
+            raise InvalidURDF(
+                f"robot: example-robot-data has no file {ERD_ARMS[name]} for '{name}'")
         srdf = share / "example-robot-data" / "robots" / ERD_SRDF[name] if name in ERD_SRDF \
             else None
         return RobotSource(name, path, (share,), srdf if srdf is not None and srdf.is_file()
@@ -90,4 +92,5 @@ def resolve_robot(spec: str) -> RobotSource:
             raise InvalidURDF(f"robot: URDF file '{spec}' does not exist")
         return RobotSource(spec, path.resolve(), (path.resolve().parent,))
     allowed = ", ".join(local_robot_names() + [f"erd:{k}" for k in ERD_ARMS])
-    raise InvalidURDF(f"robot: unknown robot '{spec}'; allowed: {allowed}, or a path to a .urdf file")
+    raise InvalidURDF(
+        f"robot: unknown robot '{spec}'; allowed: {allowed}, or a path to a .urdf file")

@@ -133,8 +133,8 @@ class Simulation:
             if u.shape != (3,) or v.shape != (3,) or abs(u @ v) > 1e-9 or \
                     abs(np.linalg.norm(u) - 1) > 1e-9 or abs(np.linalg.norm(v) - 1) > 1e-9:
                 raise ScenarioError("target.u, target.v: need two orthonormal 3-vectors")
-        self.target = CircleTarget(tuple(center), sc.target.radius_m, sc.target.period_s,  # type: ignore[arg-type]
-                                   tuple(u), tuple(v))  # type: ignore[arg-type]
+        self.target = CircleTarget(tuple(center), sc.target.radius_m,
+                                   sc.target.period_s, tuple(u), tuple(v))  # type: ignore[arg-type]
         self.hand_task = HandTask(self.target, PDGains(sc.hand.kp, sc.hand.kd), self.hand_axes)
         self._circle = np.array([self.target._c, self.target._ru, self.target._rv,
                                  [self.target.omega, 0.0, 0.0]])   # for the compiled kernel
@@ -323,7 +323,7 @@ class Simulation:
         """
         sc, n, p = self.scenario, self.robot.n, self.robot.p
         num = sc.numerics
-        n_out = int(round(sc.duration_s / sc.output_dt_s))
+        n_out = round(sc.duration_s / sc.output_dt_s)
         t_out = np.linspace(0.0, n_out * sc.output_dt_s, n_out + 1)
         nq = 3 * n
         y0 = np.zeros(nq + n + 4)

@@ -6,7 +6,8 @@
     <inertial>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
       <mass value="1"/>
-      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06" ixy="0" ixz="0" iyz="0"/>
+      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06"
+               ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
@@ -30,7 +31,8 @@
     <inertial>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
       <mass value="1"/>
-      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06" ixy="0" ixz="0" iyz="0"/>
+      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06"
+               ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
@@ -54,7 +56,8 @@
     <inertial>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
       <mass value="1"/>
-      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06" ixy="0" ixz="0" iyz="0"/>
+      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06"
+               ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
@@ -78,7 +81,8 @@
     <inertial>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
       <mass value="1"/>
-      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06" ixy="0" ixz="0" iyz="0"/>
+      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06"
+               ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
@@ -102,7 +106,8 @@
     <inertial>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
       <mass value="1"/>
-      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06" ixy="0" ixz="0" iyz="0"/>
+      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06"
+               ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
@@ -126,7 +131,8 @@
     <inertial>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
       <mass value="1"/>
-      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06" ixy="0" ixz="0" iyz="0"/>
+      <inertia ixx="0.0102083333333" iyy="0.0102083333333" izz="1e-06"
+               ixy="0" ixz="0" iyz="0"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.175" rpy="0 0 0"/>
