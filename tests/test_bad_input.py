@@ -96,6 +96,17 @@ CASES: dict[str, tuple[list[str], list[str]]] = {
 }
 
 
+def run_cli(argv: list[str], capfd: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """Run ``bracing`` in this process: (exit status, stdout, stderr at the file descriptors)."""
+    capfd.readouterr()
+    try:
+        rc = main(argv)
+    except SystemExit as exc:           # argparse-level errors
+        rc = int(exc.code or 0)
+    out, err = capfd.readouterr()
+    return rc, out, err
+
+
 def _check_one_line_error(rc: int, out: str, err: str, must: list[str], out_dir: Path) -> str:
     lines = err.strip().splitlines()
     assert "Traceback" not in err, err
@@ -120,12 +131,7 @@ def test_cli_refuses_bad_input(case: str, tmp_path: Path, capfd: pytest.CaptureF
     argv = ["simulate", "fig4_braced", "--quiet", "--out", str(out_dir), *SHORT]
     for s in sets:
         argv += ["--set", s.format(**files)]
-    capfd.readouterr()
-    try:
-        rc = main(argv)
-    except SystemExit as exc:           # argparse-level errors
-        rc = int(exc.code or 0)
-    out, err = capfd.readouterr()
+    rc, out, err = run_cli(argv, capfd)
     line = _check_one_line_error(rc, out, err, must, out_dir)
     print(line)
 

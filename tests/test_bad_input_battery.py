@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from test_bad_input import _check_one_line_error
+from test_bad_input import _check_one_line_error, run_cli
 
 from bracing.cli import main
 from bracing.errors import InvalidFrame, SingularBrace, UnreachableError
@@ -118,13 +118,7 @@ def _argv(case: str, tmp_path: Path, out_dir: Path) -> list[str]:
 @pytest.mark.parametrize("case", list(CASES))
 def test_cli_refuses(case: str, tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
     out_dir = tmp_path / "out"
-    argv = _argv(case, tmp_path, out_dir)
-    capfd.readouterr()
-    try:
-        rc = main(argv)
-    except SystemExit as exc:           # argparse-level errors
-        rc = int(exc.code or 0)
-    out, err = capfd.readouterr()
+    rc, out, err = run_cli(_argv(case, tmp_path, out_dir), capfd)
     print(_check_one_line_error(rc, out, err, CASES[case][2], out_dir))
 
 
