@@ -1,0 +1,132 @@
+"""A run sampled at the replay frame rate, and its forward kinematics per frame (Pinocchio).
+
+Frame k is at t_k = t_0 + k / fps; q [rad] and f_n [N] are interpolated linearly in time, and the
+hand, the brace points and every visual geometry are placed by forward kinematics from q.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+import pinocchio as pin
+
+from bracing.errors import InvalidFrame, InvalidParameter, InvalidURDF
+from bracing.replay.run import ReplayRun
+from bracing.robots import resolve_robot
+
+#: default replay frame rate [1/s]
+DEFAULT_FPS = 30.0
+
+
+def resample(run: ReplayRun, fps: float = DEFAULT_FPS) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Sample a run at the replay frame rate by linear interpolation in time.
+
+    Frame k is at t_k = t_0 + k / fps for k = 0 .. floor((t_end - t_0) · fps); a 30 s run at
+    30 fps has 901 frames. Of samples with equal times (events) the last one is kept.
+
+    Returns:
+        (t (F,) [s], q (F, nq) [rad], fn (F, p) [N]).
+    """
+    if not (fps > 0 and math.isfinite(fps)):
+        raise InvalidParameter(f"fps: must be > 0 frames per second, got {fps}")
+    keep = np.append(np.diff(run.t) > 0, True)
+    t, q, fn = run.t[keep], run.q[keep], run.fn[keep]
+    n_frames = math.floor(run.duration_s * fps + 1e-9) + 1
+    tf = t[0] + np.arange(n_frames) / fps
+    qf = np.stack([np.interp(tf, t, col) for col in q.T], axis=1)
+    fnf = (np.stack([np.interp(tf, t, col) for col in fn.T], axis=1) if fn.shape[1]
+           else np.zeros((n_frames, 0)))
+    return tf, qf, fnf
+
+
+@dataclass(frozen=True)
+class _Robot:
+    model: pin.Model
+    visual_model: pin.GeometryModel
+
+
+@lru_cache(maxsize=8)
+def _load_robot(spec: str, locked_joints: tuple[str, ...] = ()) -> _Robot:
+    source = resolve_robot(spec)
+    dirs = [str(d) for d in source.package_dirs]
+    try:
+        model = pin.buildModelFromUrdf(str(source.urdf_path))
+        visual = pin.buildGeomFromUrdf(model, str(source.urdf_path), pin.GeometryType.VISUAL,
+                                       package_dirs=dirs)
+    except (ValueError, RuntimeError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InvalidURDF(f"robot: cannot load '{spec}' with its visuals ({first})") from None
+    if locked_joints:   # as the simulation did: held at their neutral value
+        missing = [j for j in locked_joints if not model.existJointName(j)]
+        if missing:
+            raise InvalidFrame(f"locked_joints: no joint {missing} in robot '{spec}'")
+        ids = [model.getJointId(j) for j in locked_joints]
+        model, visual = pin.buildReducedModel(model, visual, ids, pin.neutral(model))
+    return _Robot(model, visual)
+
+
+def _frame_id(model: pin.Model, name: str, what: str) -> int:
+    if not model.existFrame(name):
+        names = ", ".join(sorted({f.name for f in model.frames} - {"universe"}))
+        raise InvalidFrame(f"{what}: no frame '{name}' in robot '{model.name}'; frames: {names}")
+    return int(model.getFrameId(name))
+
+
+@dataclass(frozen=True)
+class ReplayFrames:
+    """A run sampled at the replay frame rate, with its forward kinematics (world frame, z up).
+
+    Attributes:
+        t: frame times [s], shape (F,); the animation time of frame k is t[k] - t[0].
+        q: joint angles [rad], shape (F, nq).
+        fn: normal brace forces [N], shape (F, p).
+        hand: hand positions p_h [m], shape (F, 3).
+        brace: brace point positions [m], shape (F, b, 3), b = len(run.brace_frames).
+        geom_pos: visual geometry positions [m], shape (F, G, 3).
+        geom_quat: visual geometry orientations as quaternions (x, y, z, w), shape (F, G, 4).
+        points: a cloud of frame positions [m] that bounds the arm over the run, shape (M, 3).
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    fn: np.ndarray
+    hand: np.ndarray
+    brace: np.ndarray
+    geom_pos: np.ndarray
+    geom_quat: np.ndarray
+    points: np.ndarray
+
+
+def replay_frames(run: ReplayRun, fps: float = DEFAULT_FPS) -> ReplayFrames:
+    """Resample a run (:func:`resample`) and compute its forward kinematics per frame."""
+    robot = _load_robot(run.robot, run.locked_joints)
+    model, vmodel = robot.model, robot.visual_model
+    tf, qf, fnf = resample(run, fps)
+    if qf.shape[1] != model.nq:
+        raise InvalidParameter(f"q: run '{run.label}' has {qf.shape[1]} joint columns but robot "
+                               f"'{run.robot}' has nq = {model.nq}")
+    hand_id = _frame_id(model, run.hand_frame, "hand_frame")
+    brace_ids = [_frame_id(model, f, "brace_frames") for f in run.brace_frames]
+    data, vdata = model.createData(), vmodel.createData()
+    n, g = len(tf), vmodel.ngeoms
+    hand, brace = np.empty((n, 3)), np.empty((n, len(brace_ids), 3))
+    gpos, gquat = np.empty((n, g, 3)), np.empty((n, g, 4))
+    stride = max(1, n // 60)
+    cloud: list[np.ndarray] = []
+    for k in range(n):
+        pin.framesForwardKinematics(model, data, qf[k])
+        pin.updateGeometryPlacements(model, data, vmodel, vdata)
+        hpose = data.oMf[hand_id]
+        hand[k] = hpose.rotation @ run.hand_point_m + hpose.translation
+        for j, fid in enumerate(brace_ids):
+            pose = data.oMf[fid]
+            brace[k, j] = pose.rotation @ run.brace_offsets_m[j] + pose.translation
+        for i, pose in enumerate(vdata.oMg):
+            gpos[k, i] = pose.translation
+            gquat[k, i] = pin.Quaternion(pose.rotation).coeffs()  # (x, y, z, w)
+        if k % stride == 0 or k == n - 1:
+            cloud.extend(f.translation.copy() for f in data.oMf)
+    return ReplayFrames(tf, qf, fnf, hand, brace, gpos, gquat, np.array(cloud))
