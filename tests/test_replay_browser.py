@@ -192,3 +192,32 @@ def test_live_server_replays_the_same_scene(browser, runs, live_vis, tmp_path: P
         assert not errors, errors
     finally:
         page.close()
+
+
+def test_static_html_of_a_simulated_run_puts_the_hand_where_the_simulator_did(
+        browser, tmp_path: Path) -> None:
+    """End to end: ``bracing simulate`` writes a run; the browser's hand marker at several
+    times equals the hand position the simulator recorded (its own Pinocchio, in the CSV)."""
+    from bracing.cli import main
+    from bracing.io import read_timeseries
+
+    out = tmp_path / "run"
+    assert main(["simulate", "fig4_braced", "--quiet", "--set", "duration_s=3",
+                 "--out", str(out)]) == 0
+    run = ReplayRun.from_output_dir(out)
+    html = write_html([run], tmp_path / "sim.html", FPS)
+    cols = read_timeseries(out)
+    page, errors, requests = open_page(browser, html.resolve().as_uri(), block_network=True)
+    try:
+        rows = page.evaluate(READ_SCENE, [root_names([run]), list(TIMES_S), ARROW_HEAD_M])
+        for t, row in zip(TIMES_S, rows, strict=True):
+            k = int(np.argmin(np.abs(cols["t"] - t)))
+            assert abs(cols["t"][k] - t) < 1e-9          # the frame time is a CSV sample
+            want = [cols["hand_x"][k], cols["hand_y"][k], cols["hand_z"][k]]
+            got = row[root_names([run])[0]]["hand"]
+            assert np.abs(np.subtract(got, want)).max() < TOL_M, (t, got, want)
+        page.screenshot(path=str(tmp_path / "sim.png"))
+        assert not errors, errors
+        assert not requests, requests
+    finally:
+        page.close()
