@@ -29,7 +29,6 @@ function                           paper
 from __future__ import annotations
 
 import functools
-import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -43,6 +42,7 @@ from matplotlib.transforms import blended_transform_factory
 
 from bracing.metrics import energy, hand_error
 from bracing.sweep import PAPER_YD2_M
+from bracing.sweep.table import finite_or_none
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -600,14 +600,6 @@ def fig14_15_setup(path: PathLike, yd2_m: float = 0.4, fig15_center: str = "A",
 
 
 # ------------------------------------------------------------------------ Fig. 16 to 22
-def _num(x: Any) -> float | None:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        return None
-    return v if math.isfinite(v) else None
-
-
 def _group_centers(rows: Iterable[Mapping[str, Any]]) -> dict[str, list[Mapping[str, Any]]]:
     groups: dict[str, list[Mapping[str, Any]]] = {}
     for r in rows:
@@ -634,8 +626,8 @@ def fig16_22_energy(rows: Iterable[Mapping[str, Any]], payload_kg: float, path: 
     all_E: list[float] = []
     for k, (name, rs) in enumerate(groups.items()):
         col = _center_color(name, k)
-        ok = sorted(((float(r["yd2_m"]), _num(r.get("E_star_J"))) for r in rs
-                     if r.get("status") == "ok" and _num(r.get("E_star_J")) is not None),
+        ok = sorted(((float(r["yd2_m"]), finite_or_none(r.get("E_star_J"))) for r in rs
+                     if r.get("status") == "ok" and finite_or_none(r.get("E_star_J")) is not None),
                     key=lambda p: p[0])
         if ok:
             y, E = np.array(ok).T
@@ -650,7 +642,7 @@ def fig16_22_energy(rows: Iterable[Mapping[str, Any]], payload_kg: float, path: 
             ax.plot([], [], "o-", color=col, label=f"case {name} (no point ran)")
         for r in rs:
             status = str(r.get("status") or "missing")
-            if status == "ok" and _num(r.get("E_star_J")) is not None:
+            if status == "ok" and finite_or_none(r.get("E_star_J")) is not None:
                 continue
             marker = REASON_MARKERS.get(status, "o")
             reasons.setdefault(status, marker)
@@ -710,7 +702,7 @@ def optimum_summary(table_rows: Iterable[Mapping[str, Any]], path: PathLike) -> 
         dodge = 0.012 * (k - 1)  # [kg] so that equal values of A, B, C stay visible
         rs = sorted(rs, key=lambda r: float(r["payload_kg"]))
         for ax, fld, scale in ((ax_s, "S_opt_m", 1.0), (ax_e, "E_min_J", 1e-3)):
-            pts = [(float(r["payload_kg"]), _num(r.get(fld))) for r in rs]
+            pts = [(float(r["payload_kg"]), finite_or_none(r.get(fld))) for r in rs]
             pts = [(m, v * scale) for m, v in pts if v is not None]
             if pts:
                 m, v = np.array(pts).T

@@ -7,7 +7,8 @@ from collections.abc import Iterable, Mapping
 from typing import Any
 
 
-def _energy(value: Any) -> float | None:
+def finite_or_none(value: Any) -> float | None:
+    """A store cell as a finite float, or None (empty, missing, text, NaN or infinite)."""
     try:
         e = float(value)
     except (TypeError, ValueError):
@@ -40,7 +41,7 @@ def optimum_table(rows: Iterable[Mapping[str, Any]]) -> list[dict[str, Any]]:
                 "E_min_J": None,
             },
         )
-        energy = _energy(row.get("E_star_J"))
+        energy = finite_or_none(row.get("E_star_J"))
         if row.get("status", "ok") != "ok" or energy is None:
             continue
         if entry["E_min_J"] is None or energy < entry["E_min_J"]:
