@@ -22,6 +22,8 @@ from bracing.constraint import BraceConstraint, PlaneSurface
 from bracing.control import BracingController, CircleTarget, FreeController, HandTask, PDGains
 from bracing.dynamics import CoupledDynamics, PainleveStop, StateTerms
 from bracing.errors import InvalidParameter, ScenarioError, SingularBrace, UnreachableError
+from bracing.events import TOUCH_GAP_M as TOUCH_GAP_M  # re-exported
+from bracing.events import ContactEvents, LiftOffStop
 from bracing.ik import IKTarget, chain_reach, solve_initial_pose
 from bracing.integrate import IntegratorStats, StepCollapse, dopri5
 from bracing.model import LWA, BracePointSpec, RobotModel
@@ -88,6 +90,76 @@ class SimulationResult:
         from bracing.metrics import summarize
 
         return summarize(self)
+
+
+class SampleRecorder:
+    """The output samples of one run, the arrays of :class:`SimulationResult` (NaN until set).
+
+    Args:
+        sim: the simulation (robot, target, brace surfaces).
+        t_out: the output times [s].
+        progress: called with t [s] after every sample.
+
+    Attributes:
+        reached: index of the last output time recorded (the run's end).
+    """
+
+    def __init__(self, sim: Simulation, t_out: np.ndarray,
+                 progress: Callable[[float], None] | None = None) -> None:
+        n, p = sim.robot.n, sim.robot.p
+        N = len(t_out)
+        self._sim = sim
+        self._t_out = t_out
+        self._progress = progress
+        self._hand_data = sim.robot.model.createData()
+        self.columns: dict[str, np.ndarray] = {
+            "q": np.full((N, n), np.nan), "dq": np.full((N, n), np.nan),
+            "i": np.full((N, n), np.nan), "v": np.full((N, n), np.nan),
+            "fn": np.full((N, p if sim.braced else 0), np.nan),
+            "hand": np.full((N, 3), np.nan), "hand_d": np.full((N, 3), np.nan),
+            "brace": np.full((N, p, 3), np.nan), "constraint": np.full((N, p), np.nan),
+            "energy_in": np.full((N, n), np.nan), "losses": np.full((N, 4), np.nan),
+        }
+        self.reached = 0
+
+    def record(self, k: int, t: float, y: np.ndarray, contact: tuple[int, ...],
+               fn: np.ndarray, v: np.ndarray) -> None:
+        """Sample k at t [s]: state y, the points ``contact`` in contact with forces fn [N]
+        (in that order), voltages v [V]; hand and brace positions [m] from q."""
+        sim, rec = self._sim, self.columns
+        robot, n = sim.robot, sim.robot.n
+        nq = 3 * n
+        q, dq, i = y[:n], y[n:2 * n], y[2 * n:nq]
+        pin.framesForwardKinematics(robot.model, self._hand_data, q)
+        rec["q"][k], rec["dq"][k], rec["i"][k], rec["v"][k] = q, dq, i, v
+        if sim.braced:
+            full = np.zeros(robot.p)
+            full[list(contact)] = fn
+            rec["fn"][k] = full
+        rec["hand"][k] = self._hand_data.oMf[robot.hand_fid].translation
+        rec["hand_d"][k] = sim.target.position(t)[0]
+        rec["constraint"][k] = np.nan
+        for j, fid in enumerate(robot.brace_fids):
+            r = self._hand_data.oMf[fid].translation
+            rec["brace"][k, j] = r
+            if j in contact:    # C / |n| of Eq. 2 [m]
+                rec["constraint"][k, j] = sim.surfaces[j].residual(r) / np.linalg.norm(
+                    sim.surfaces[j].n)
+        rec["energy_in"][k] = y[nq:nq + n]
+        rec["losses"][k] = y[nq + n:]
+        self.reached = k
+        if self._progress is not None:
+            self._progress(t)
+
+    def stop_at(self, t_s: float) -> None:
+        """The run ends at t_s [s]: drop the samples after it (a step may have passed it)."""
+        keep = int(np.searchsorted(self._t_out, t_s + 1e-12, side="right")) - 1
+        self.reached = max(0, min(self.reached, keep))
+
+    def samples(self) -> dict[str, np.ndarray]:
+        """t [s] and every column, up to the last sample reached."""
+        last = self.reached + 1
+        return {"t": self._t_out[:last], **{k: v[:last] for k, v in self.columns.items()}}
 
 
 class Simulation:
@@ -319,249 +391,37 @@ class Simulation:
         in contact; the controller keeps bracing a lifted point (so a brief flight ends in a
         touch-down, not in a chatter of switches) until it has risen ``lift_off_gap_m`` above
         its surface, and from then on it is the free arm of Eq. 31 for that point, until it
-        touches down again.
+        touches down again. The event machinery is :class:`bracing.events.ContactEvents`.
         """
-        sc, n, p = self.scenario, self.robot.n, self.robot.p
+        sc, n = self.scenario, self.robot.n
         num = sc.numerics
         n_out = round(sc.duration_s / sc.output_dt_s)
         t_out = np.linspace(0.0, n_out * sc.output_dt_s, n_out + 1)
-        nq = 3 * n
-        y0 = np.zeros(nq + n + 4)
+        y0 = np.zeros(4 * n + 4)                  # (q, dq, i, energy integrals)
         y0[:n] = self.q0
-        all_points = tuple(range(p)) if self.braced else ()
-        # mode = (points in contact, points the controller braces), contact within control
-        mode: list[tuple[tuple[int, ...], tuple[int, ...]]] = [(all_points, all_points)]
-        fun = [self.rates_function(all_points)]
-        events: list[dict[str, Any]] = []
-        last_fn: list[np.ndarray] = [np.zeros(0)]
-
-        def set_mode(contact: tuple[int, ...], control: tuple[int, ...]) -> None:
-            mode[0] = (contact, control)
-            fun[0] = self.rates_function(contact, control)
-
-        def rhs(t: float, y: np.ndarray) -> np.ndarray:
-            out = np.empty(y.shape)
-            last_fn[0] = fun[0](t, y[:n], y[n:2 * n], y[2 * n:nq], out)[0]
-            return out
-
-        N = len(t_out)
-        rec = {
-            "q": np.full((N, n), np.nan), "dq": np.full((N, n), np.nan),
-            "i": np.full((N, n), np.nan), "v": np.full((N, n), np.nan),
-            "fn": np.full((N, p if self.braced else 0), np.nan),
-            "hand": np.full((N, 3), np.nan), "hand_d": np.full((N, 3), np.nan),
-            "brace": np.full((N, p, 3), np.nan), "constraint": np.full((N, p), np.nan),
-            "energy_in": np.full((N, n), np.nan), "losses": np.full((N, 4), np.nan),
-        }
-        reached = [0]
-
-        scratch = np.empty_like(y0)
-        hand_data = self.robot.model.createData()
-
-        def on_sample(k: int, t: float, y: np.ndarray) -> None:
-            q, dq, i = y[:n], y[n:2 * n], y[2 * n:nq]
-            contact = mode[0][0]
-            fn, v = fun[0](t, q, dq, i, scratch)
-            model = self.robot.model
-            pin.framesForwardKinematics(model, hand_data, q)
-            rec["q"][k], rec["dq"][k], rec["i"][k], rec["v"][k] = q, dq, i, v
-            if self.braced:
-                full = np.zeros(p)
-                full[list(contact)] = fn
-                rec["fn"][k] = full
-            rec["hand"][k] = hand_data.oMf[self.robot.hand_fid].translation
-            rec["hand_d"][k] = self.target.position(t)[0]
-            rec["constraint"][k] = np.nan
-            for j, fid in enumerate(self.robot.brace_fids):
-                r = hand_data.oMf[fid].translation
-                rec["brace"][k, j] = r
-                if j in contact:
-                    rec["constraint"][k, j] = self.surfaces[j].residual(r) / np.linalg.norm(
-                        self.surfaces[j].n)
-            rec["energy_in"][k] = y[nq:nq + n]
-            rec["losses"][k] = y[nq + n:]
-            reached[0] = k
-            if progress is not None:
-                progress(t)
-
-        # ---- unilateral contact: event functions, location, re-integration of a step
-        def force_at(m: tuple[tuple[int, ...], tuple[int, ...]], t: float, y: np.ndarray
-                     ) -> np.ndarray:
-            if not m[0]:
-                return np.zeros(0)
-            return self.rates(m[0], t, y[:n], y[n:2 * n], y[2 * n:nq], scratch, m[1])[0]
-
-        def gap_at(k: int, y: np.ndarray) -> float:
-            r = self.robot.frame_position(y[:n], self.robot.brace_fids[k])
-            return self.surfaces[k].residual(r) / float(np.linalg.norm(self.surfaces[k].n))
-
-        armed: set[int] = set()   # lifted points that have risen above TOUCH_GAP_M
-
-        def touch_value(k: int, y: np.ndarray) -> float:
-            """Touch-down event function [m] of lifted point k: its gap, or, until it has
-            risen above TOUCH_GAP_M since its lift-off, the gap + TOUCH_GAP_M (a hysteresis
-            that keeps a point leaving at zero gap from touching down at once)."""
-            g = gap_at(k, y)
-            return g if k in armed else g + TOUCH_GAP_M
-
-        def release_value(k: int, y: np.ndarray) -> float:
-            """Release event function [m] of a lifted point the controller still braces."""
-            return sc.lift_off_gap_m - gap_at(k, y)
-
-        def event_value(m: tuple[tuple[int, ...], tuple[int, ...]], t: float, y: np.ndarray
-                        ) -> float:
-            """min over the points of f_n [N] (in contact), of the touch-down function [m]
-            (lifted) and of the release function [m] (lifted, still braced by the controller):
-            an event happens where it crosses 0 from above."""
-            vals = [float(np.min(force_at(m, t, y)))] if m[0] else []
-            vals += [touch_value(k, y) for k in range(p) if k not in m[0]]
-            vals += [release_value(k, y) for k in m[1] if k not in m[0]]
-            return min(vals) if vals else np.inf
-
-        def advance(m: tuple[tuple[int, ...], tuple[int, ...]], ta: float, ya: np.ndarray,
-                    tb: float, record: bool) -> np.ndarray:
-            """Integrate in mode ``m`` from (ta, ya) to tb; optionally re-record the output
-            samples in (ta, tb]."""
-            if tb <= ta:
-                return ya.copy()
-            ks = (list(range(int(np.searchsorted(t_out, ta, side="right")),
-                             int(np.searchsorted(t_out, tb, side="right")))) if record else [])
-            times = np.array([ta] + [float(t_out[k]) for k in ks] + [tb])
-            if len(times) > 2 and times[-2] == tb:
-                times = times[:-1]
-            end = [ya]
-            saved = mode[0]
-            set_mode(*m)
-
-            def sample(j: int, t: float, y: np.ndarray) -> None:
-                if 1 <= j <= len(ks):
-                    on_sample(ks[j - 1], t, y)
-                if j == len(times) - 1:
-                    end[0] = y.copy()
-
-            try:
-                dopri5(rhs, ya, times, rtol=num.rtol, atol=num.atol, max_step=num.max_step_s,
-                       on_sample=sample, stats=None)
-            finally:
-                set_mode(*saved)
-            return end[0]
-
-        def locate(m: tuple[tuple[int, ...], tuple[int, ...]], ta: float, ya: np.ndarray,
-                   tb: float, gb: float) -> tuple[float, np.ndarray]:
-            """Event time in (ta, tb] by the Illinois variant of regula falsi, and the state."""
-            ga = event_value(m, ta, ya)
-            if not ga > 0.0:
-                return ta, ya.copy()
-            lo, hi, glo, ghi = ta, tb, ga, gb
-            y_hi = None
-            side = 0
-            for _ in range(60):
-                tm = hi - ghi * (hi - lo) / (ghi - glo) if ghi != glo else 0.5 * (lo + hi)
-                if not lo < tm < hi:
-                    tm = 0.5 * (lo + hi)
-                ym = advance(m, ta, ya, tm, record=False)
-                gm = event_value(m, tm, ym)
-                if gm > 0.0:
-                    lo, glo = tm, gm
-                    if side == -1:
-                        ghi *= 0.5
-                    side = -1
-                else:
-                    hi, ghi, y_hi = tm, gm, ym
-                    if side == 1:
-                        glo *= 0.5
-                    side = 1
-                if hi - lo < 1e-9:
-                    break
-            if y_hi is None:
-                y_hi = advance(m, ta, ya, hi, record=False)
-            return hi, y_hi
-
-        window: list[Any] = [0.0, y0.copy()]   # start of the last accepted step, its state
-
-        def events_at(m: tuple[tuple[int, ...], tuple[int, ...]], t: float, y: np.ndarray,
-                      fn: np.ndarray | None = None, tol_n: float = 0.0, tol_m: float = 0.0
-                      ) -> tuple[list[int], list[int], list[int]]:
-            """(lift-offs, touch-downs, releases) whose event function is below the tolerance."""
-            contact, control = m
-            if fn is None:
-                fn = force_at(m, t, y)
-            up = [contact[j] for j in range(len(contact)) if fn[j] < tol_n]
-            down = [k for k in range(p) if k not in contact and touch_value(k, y) < tol_m]
-            rel = [k for k in control if k not in contact and k not in down
-                   and release_value(k, y) < tol_m]
-            return up, down, rel
-
-        def on_step(t: float, y: np.ndarray) -> np.ndarray | None:
-            if not self.braced:
-                return None
-            fn_end = last_fn[0]                   # f_n at (t, y): the step's last stage
-            if len(mode[0][0]) == p and fn_end.min() >= 0.0:
-                window[0], window[1] = t, y
-                return None                       # the usual case: every point stays down
-            ta, ya = window
-            replaced = None
-            for it in range(16):                  # the events inside this step, in turn
-                if not any(events_at(mode[0], t, y, None if it else fn_end)):
-                    break
-                contact, control = mode[0]
-                te, ye = locate(mode[0], ta, ya, t, event_value(mode[0], t, y))
-                up, down, rel = events_at(mode[0], te, ye, tol_n=1e-9, tol_m=1e-12)
-                if not (up or down or rel):       # numerical corner: take the end's events
-                    up, down, rel = events_at(mode[0], t, y, None if it else fn_end)
-                for k in up:
-                    events.append({"t_s": float(te), "type": "lift_off", "brace": int(k)})
-                if up and sc.lift_off == "stop":
-                    keep = int(np.searchsorted(t_out, te + 1e-12, side="right")) - 1
-                    reached[0] = max(0, min(reached[0], keep))
-                    raise _LiftOff(f"lift-off: brace {up} force went below 0 N at "
-                                   f"t = {te:.6f} s")
-                new = tuple(k for k in contact if k not in up)
-                armed.difference_update(up)
-                if down:
-                    armed.difference_update(down)
-                    new = tuple(sorted(new + tuple(down)))
-                    ye = ye.copy()
-                    ye[n:2 * n] = self._impact(ye[:n], ye[n:2 * n], list(new))
-                    for k in down:
-                        events.append({"t_s": float(te), "type": "touch_down",
-                                       "brace": int(k)})
-                for k in rel:   # risen lift_off_gap_m: the controller lets the point go
-                    events.append({"t_s": float(te), "type": "released", "brace": int(k)})
-                new_control = tuple(sorted((set(control) - set(rel)) | set(new)))
-                y = advance((new, new_control), te, ye, t, record=True)
-                set_mode(new, new_control)
-                replaced = y
-                ta, ya = te, ye
-            # arm the touch-down of points that have risen clear of their surface
-            for k in range(p):
-                if k not in mode[0][0] and k not in armed and gap_at(k, y) > TOUCH_GAP_M:
-                    armed.add(k)
-            window[0], window[1] = t, y
-            if replaced is not None:
-                last_fn[0] = force_at(mode[0], t, y)
-            return replaced
-
+        recorder = SampleRecorder(self, t_out, progress)
+        contact = ContactEvents(self, t_out, y0, recorder.record)
         stats = IntegratorStats()
         stop_reason, stop_message = None, ""
         t0 = time.perf_counter()
         try:
-            dopri5(rhs, y0, t_out, rtol=num.rtol, atol=num.atol, max_step=num.max_step_s,
-                   on_sample=on_sample, on_step=on_step, stats=stats)
+            dopri5(contact.rhs, y0, t_out, rtol=num.rtol, atol=num.atol,
+                   max_step=num.max_step_s, on_sample=contact.on_sample,
+                   on_step=contact.on_step if self.braced else None, stats=stats)
         except PainleveStop as exc:
             stop_reason, stop_message = "painleve", str(exc)
-        except _LiftOff as exc:
+        except LiftOffStop as exc:
+            recorder.stop_at(exc.t_s)
             stop_reason, stop_message = "lift_off", str(exc)
         except (StepCollapse, FloatingPointError, np.linalg.LinAlgError) as exc:
             stop_reason, stop_message = "diverged", f"diverged: {exc}"
         wall = time.perf_counter() - t0
         if stop_reason is not None:
-            stop_message += f" (stopped at t = {t_out[reached[0]]:.2f} s)"
-        last = reached[0] + 1
+            stop_message += f" (stopped at t = {t_out[recorder.reached]:.2f} s)"
         return SimulationResult(
-            scenario=sc, t=t_out[:last], **{k: v[:last] for k, v in rec.items()},
-            stop_reason=stop_reason, stop_message=stop_message, events=events, stats=stats,
-            wall_time_s=wall, hand_axes=self.hand_axes)
+            scenario=sc, **recorder.samples(), stop_reason=stop_reason,
+            stop_message=stop_message, events=contact.events, stats=stats, wall_time_s=wall,
+            hand_axes=self.hand_axes)
 
     def rates(self, active: tuple[int, ...], t: float, q: np.ndarray, dq: np.ndarray,
               i: np.ndarray, out: np.ndarray, control: tuple[int, ...] | None = None
@@ -690,16 +550,7 @@ class Simulation:
         return self.system(tuple(range(self.robot.p)) if self.braced else ())[0].terms(q, dq)
 
 
-class _LiftOff(Exception):
-    pass
-
-
 _NO_FORCE = np.zeros(0)
-
-#: a lifted brace point must rise this far [m] above its surface before a zero gap counts as a
-#: touch-down; until then it touches down at this depth (1 nm, far below the 1e-6 m residuals
-#: the tests accept)
-TOUCH_GAP_M = 1e-9
 
 
 def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None
