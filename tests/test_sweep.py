@@ -18,6 +18,7 @@ import sys
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import psutil
 import pytest
@@ -47,6 +48,12 @@ from bracing.sweep import (  # noqa: E402
 )
 
 FIELDS = sweep_points.FIELDS
+
+
+def sweep(points: Any, point_fn: Any, out: Path, **kwargs: Any) -> list[dict]:
+    """:func:`run_sweep` with this file's result fields (unless given) and no progress bar."""
+    kwargs.setdefault("fields", FIELDS)
+    return run_sweep(points, point_fn, out, progress=False, **kwargs)
 
 
 def small_grid() -> list[SweepPoint]:
@@ -197,13 +204,11 @@ def test_sweep_point_key_dict_and_validation() -> None:
 
 def test_store_writes_one_row_per_point_and_a_rerun_computes_nothing(tmp_path: Path) -> None:
     points, out, log = small_grid(), tmp_path / "s.csv", tmp_path / "calls.log"
-    rows = run_sweep(
+    rows = sweep(
         points,
         sweep_points.quadratic,
         out,
         workers=2,
-        fields=FIELDS,
-        progress=False,
         extra_args={"log": str(log)},
     )
     lines = out.read_text().splitlines()
@@ -228,13 +233,11 @@ def test_store_writes_one_row_per_point_and_a_rerun_computes_nothing(tmp_path: P
     assert unreachable["E_star_J"] is None
 
     before = out.read_bytes()
-    again = run_sweep(
+    again = sweep(
         points,
         sweep_points.quadratic,
         out,
         workers=2,
-        fields=FIELDS,
-        progress=False,
         extra_args={"log": str(log)},
     )
     assert again == rows
@@ -244,13 +247,11 @@ def test_store_writes_one_row_per_point_and_a_rerun_computes_nothing(tmp_path: P
 
 def test_failures_become_rows_with_reasons_and_can_be_retried(tmp_path: Path) -> None:
     points, out, log = small_grid(), tmp_path / "s.csv", tmp_path / "calls.log"
-    rows = run_sweep(
+    rows = sweep(
         points,
         sweep_points.flaky,
         out,
         workers=2,
-        fields=FIELDS,
-        progress=False,
         extra_args={"log": str(log)},
     )
     assert len(rows) == len(points) == len(read_results(out))
@@ -265,24 +266,20 @@ def test_failures_become_rows_with_reasons_and_can_be_retried(tmp_path: Path) ->
 
     # a plain rerun keeps the error rows; retry_errors runs exactly those points again
     calls_before = log_counts(log)
-    run_sweep(
+    sweep(
         points,
         sweep_points.flaky,
         out,
         workers=1,
-        fields=FIELDS,
-        progress=False,
         extra_args={"log": str(log)},
     )
     assert log_counts(log) == calls_before
     errored = {r["key"] for r in rows if r["status"] == "error"}
-    fixed = run_sweep(
+    fixed = sweep(
         points,
         sweep_points.quadratic,
         out,
         workers=2,
-        fields=FIELDS,
-        progress=False,
         extra_args={"log": str(log)},
         retry_errors=True,
     )
@@ -293,19 +290,17 @@ def test_failures_become_rows_with_reasons_and_can_be_retried(tmp_path: Path) ->
 
 def test_truncated_last_line_is_dropped_and_the_file_rewritten(tmp_path: Path) -> None:
     points, out, log = small_grid()[:6], tmp_path / "s.csv", tmp_path / "calls.log"
-    run_sweep(points[:4], sweep_points.quadratic, out, workers=2, fields=FIELDS, progress=False)
+    sweep(points[:4], sweep_points.quadratic, out, workers=2)
     data = out.read_bytes()
     lost = read_results(out)[-1]["key"]
     out.write_bytes(data[:-7])  # a kill in the middle of writing the last row
     assert lost not in file_keys(out)
 
-    rows = run_sweep(
+    rows = sweep(
         points,
         sweep_points.quadratic,
         out,
         workers=2,
-        fields=FIELDS,
-        progress=False,
         extra_args={"log": str(log)},
     )
     text = out.read_text()
@@ -318,7 +313,7 @@ def test_truncated_last_line_is_dropped_and_the_file_rewritten(tmp_path: Path) -
 
     # only a partial header survived: start afresh
     out.write_bytes(b"key,yd2_m,yc")
-    run_sweep(points[:2], sweep_points.quadratic, out, workers=1, fields=FIELDS, progress=False)
+    sweep(points[:2], sweep_points.quadratic, out, workers=1)
     assert out.read_text().count("\n") == 3
 
 
@@ -327,10 +322,10 @@ def test_a_dying_worker_stops_the_sweep_with_a_sweep_error_and_keeps_the_rows(
 ) -> None:
     points, out = small_grid(), tmp_path / "s.csv"
     with pytest.raises(SweepError, match=r"a worker process died .* rerun the sweep to resume"):
-        run_sweep(points, sweep_points.crashing, out, workers=2, fields=FIELDS, progress=False)
+        sweep(points, sweep_points.crashing, out, workers=2)
     kept = file_keys(out)
     assert len(set(kept)) == len(kept) < len(points)
-    rows = run_sweep(points, sweep_points.quadratic, out, workers=2, fields=FIELDS, progress=False)
+    rows = sweep(points, sweep_points.quadratic, out, workers=2)
     assert [r["key"] for r in rows] == [p.key for p in points]
     assert Counter(file_keys(out)) == Counter(p.key for p in points)
 
@@ -338,18 +333,18 @@ def test_a_dying_worker_stops_the_sweep_with_a_sweep_error_and_keeps_the_rows(
 def test_incompatible_or_busy_store_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "s.csv"
     points = small_grid()[:2]
-    run_sweep(points, sweep_points.quadratic, out, workers=1, fields=FIELDS, progress=False)
+    sweep(points, sweep_points.quadratic, out, workers=1)
     with pytest.raises(SweepError, match=r"this sweep writes .*choose another output file"):
-        run_sweep(
-            points, sweep_points.quadratic, out, workers=1, fields=("E_star_J",), progress=False
+        sweep(
+            points, sweep_points.quadratic, out, workers=1, fields=("E_star_J",)
         )
     with ResultStore(out, FIELDS) as store:
         store.open()
         with pytest.raises(SweepError, match="another sweep is writing this file"):
-            run_sweep(points, sweep_points.quadratic, out, fields=FIELDS, progress=False)
+            sweep(points, sweep_points.quadratic, out)
     out.write_text(out.read_text() + "not,a,row\nkey,1,2,3,4,ok,,,,\n")
     with pytest.raises(SweepError, match=r"line 4 is malformed \(3 cells for 10 columns\)"):
-        run_sweep(points, sweep_points.quadratic, out, fields=FIELDS, progress=False)
+        sweep(points, sweep_points.quadratic, out)
 
 
 @pytest.mark.parametrize(
@@ -364,14 +359,14 @@ def test_incompatible_or_busy_store_is_refused(tmp_path: Path) -> None:
 def test_run_sweep_rejects_bad_arguments(tmp_path: Path, kwargs: dict, message: str) -> None:
     kwargs = {"fields": FIELDS, **kwargs}
     with pytest.raises(InvalidParameter, match=message):
-        run_sweep(
-            small_grid(), sweep_points.quadratic, tmp_path / "s.csv", progress=False, **kwargs
+        sweep(
+            small_grid(), sweep_points.quadratic, tmp_path / "s.csv", **kwargs
         )
 
 
 def test_unpicklable_point_function_is_refused(tmp_path: Path) -> None:
     with pytest.raises(InvalidParameter, match="must be picklable"):
-        run_sweep(small_grid(), lambda p: {}, tmp_path / "s.csv", fields=FIELDS, progress=False)
+        sweep(small_grid(), lambda p: {}, tmp_path / "s.csv")
 
 
 RESUMABLE_SCRIPT = """
@@ -412,13 +407,11 @@ def test_a_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path: P
     assert len(set(partial)) == len(partial)
     assert out.read_text().count(",".join(BASE_COLUMNS)) == 1
 
-    rows = run_sweep(
+    rows = sweep(
         points,
         sweep_points.quadratic,
         out,
         workers=2,
-        fields=FIELDS,
-        progress=False,
         extra_args={"log": str(log)},
     )
     assert [r["key"] for r in rows] == [p.key for p in points]
@@ -437,8 +430,8 @@ def test_a_killed_sweep_resumes_without_recomputing_or_losing_points(tmp_path: P
 def test_dask_cluster_gives_the_local_executors_rows(tmp_path: Path) -> None:
     distributed = pytest.importorskip("distributed")
     points = small_grid()
-    local = run_sweep(
-        points, sweep_points.flaky, tmp_path / "local.csv", workers=2, fields=FIELDS, progress=False
+    local = sweep(
+        points, sweep_points.flaky, tmp_path / "local.csv", workers=2
     )
     # threads in this process, but TCP between client, scheduler and workers: every task and
     # result is serialised, and no worker interpreter has to start on a 2-core CI machine
@@ -451,23 +444,19 @@ def test_dask_cluster_gives_the_local_executors_rows(tmp_path: Path) -> None:
         dashboard_address=":0",
     ) as cluster:
         assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-        remote = run_sweep(
+        remote = sweep(
             points,
             sweep_points.flaky,
             tmp_path / "dask.csv",
             scheduler=cluster.scheduler_address,
-            fields=FIELDS,
-            progress=False,
         )
         assert remote == local
         assert (tmp_path / "dask.csv").read_text().count("\n") == 1 + len(points)
-        again = run_sweep(
+        again = sweep(
             points,
             sweep_points.flaky,
             tmp_path / "dask.csv",
             scheduler=cluster.scheduler_address,
-            fields=FIELDS,
-            progress=False,
         )
         assert again == local
     assert {r["status"] for r in local} == {"ok", "unreachable", "error"}
