@@ -93,11 +93,6 @@ class ConstraintTerms(NamedTuple):
     P: np.ndarray
     K: np.ndarray
 
-    @property
-    def contact_map(self) -> np.ndarray:
-        """J_c^T - J_t^T K (n, p) [m/rad]: generalised force per newton of f_n (Eq. 14, 20)."""
-        return self.Jc_T - self.Jt_T * self.K
-
 
 class BraceConstraint:
     """p brace points, each on its plane, with sliding friction (Eq. 2-13).

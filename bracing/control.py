@@ -48,18 +48,8 @@ class CircleTarget:
         return 2.0 * math.pi / self.period_s
 
     def position(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """(r_d [m], dr_d/dt [m/s]) at time t [s]."""
-        w = self.omega
-        c, s = math.cos(w * t), math.sin(w * t)
-        r = self._c + c * self._ru + s * self._rv
-        dr = (w * c) * self._rv - (w * s) * self._ru
-        return r, dr
-
-    def positions(self, t: np.ndarray) -> np.ndarray:
-        """r_d (N, 3) [m] for times t (N,) [s]."""
-        w = self.omega
-        return (self._c[None, :] + np.cos(w * t)[:, None] * self._ru[None, :]
-                + np.sin(w * t)[:, None] * self._rv[None, :])
+        """(r_d [m], dr_d/dt [m/s]) at time t [s] (the compiled Eq. 26-27 the simulator uses)."""
+        return kernel.circle_target(self._c, self._ru, self._rv, self.omega, float(t))
 
 
 @dataclass(frozen=True)
@@ -93,13 +83,8 @@ class HandTask:
         self._kp = gains.kp * sel   # K_p4 on the task axes, 0 elsewhere
         self._kd = gains.kd * sel
 
-    def force(self, t: float, st: StateTerms) -> np.ndarray:
-        """Task-space force [N] (3,), zero on the axes outside the task."""
-        rd, drd = self.target.position(t)
-        return self._kp * (rd - st.hand) + self._kd * (drd - st.hand_vel)
-
     def torque(self, t: float, st: StateTerms) -> np.ndarray:
-        """J_4^T times :meth:`force` [N·m]."""
+        """The hand term of Eq. 24 [N·m] at time t [s]."""
         rd, drd = self.target.position(t)
         return kernel.hand_torque(self._kp, self._kd, rd, drd, st.hand, st.hand_vel, st.J_hand)
 

@@ -94,7 +94,6 @@ class CoupledDynamics:
         self.beta2 = float(baumgarte_beta) ** 2
         self.painleve_ratio = float(painleve_ratio)
         self.model.armature = drive.Jm.copy()  # crba and aba then give M + J_m (Eq. 20)
-        self._zero = np.zeros(robot.n)
 
     @property
     def braced(self) -> bool:
