@@ -13,12 +13,14 @@ import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from bracing.errors import BracingError
-from bracing.simulate import SimulationResult
+
+if TYPE_CHECKING:   # readers (the replay) need no simulator at import time
+    from bracing.simulate import SimulationResult
 
 
 def timeseries_columns(result: SimulationResult) -> tuple[list[str], np.ndarray]:
@@ -81,14 +83,29 @@ def write_run(result: SimulationResult, out_dir: str | Path, summary: dict[str, 
     return out
 
 
-def read_timeseries(path: str | Path) -> dict[str, np.ndarray]:
-    """``timeseries.csv`` as a dict of columns."""
+def read_timeseries(path: str | Path, what: str = "run folder",
+                    error: type[BracingError] = BracingError) -> dict[str, np.ndarray]:
+    """``timeseries.csv`` (or any numeric CSV with one header row) as a dict of columns.
+
+    Args:
+        path: the file, or the run folder holding it.
+        what: how a one-line error message starts.
+        error: the error type raised for a missing or malformed file.
+    """
     path = Path(path)
     if path.is_dir():
         path = path / "timeseries.csv"
     if not path.is_file():
-        raise BracingError(f"run folder: no file {path}")
-    with path.open() as fh:
-        header = fh.readline().strip().split(",")
-    data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    return {name: data[:, k] for k, name in enumerate(header)}
+        raise error(f"{what}: no file {path}")
+    try:
+        with path.open(encoding="utf-8") as fh:
+            names = [c.strip() for c in fh.readline().strip().split(",")]
+            data = np.loadtxt(fh, delimiter=",", ndmin=2)
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise error(f"{what}: {path} is not a numeric CSV with a header row ({first})") from None
+    if data.shape[0] == 0:
+        raise error(f"{what}: {path} has no data rows")
+    if data.shape[1] != len(names):
+        raise error(f"{what}: {path} has {len(names)} header names but {data.shape[1]} columns")
+    return {name: data[:, i] for i, name in enumerate(names)}

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from bracing.errors import BracingError, InvalidParameter
+from bracing.io import read_timeseries
 
 
 class ReplayError(BracingError, ValueError):
@@ -158,7 +159,7 @@ class ReplayRun:
             raise ReplayError(f"replay: {sc_path} is not valid JSON ({exc})") from None
         if not isinstance(sc, dict):
             raise ReplayError(f"replay: {sc_path} must hold a JSON object")
-        cols = _read_timeseries(ts_path)
+        cols = read_timeseries(ts_path, what="replay", error=ReplayError)
 
         def get(key: str) -> Any:
             node: Any = sc
@@ -237,24 +238,6 @@ class ReplayRun:
             )
         except InvalidParameter as exc:
             raise ReplayError(f"replay: {folder}: {exc}") from None
-
-
-def _read_timeseries(path: Path) -> dict[str, np.ndarray]:
-    """Columns of a CSV file with one header row, by name."""
-    try:
-        with path.open(encoding="utf-8") as fh:
-            names = [c.strip() for c in fh.readline().strip().split(",")]
-            data = np.loadtxt(fh, delimiter=",", ndmin=2)
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ReplayError(
-            f"replay: {path} is not a numeric CSV with a header row ({first})") from None
-    if data.shape[0] == 0:
-        raise ReplayError(f"replay: {path} has no data rows")
-    if data.shape[1] != len(names):
-        raise ReplayError(
-            f"replay: {path} has {len(names)} header names but {data.shape[1]} columns")
-    return {name: data[:, i] for i, name in enumerate(names)}
 
 
 def _count_columns(cols: dict[str, np.ndarray], prefix: str) -> int:
