@@ -60,18 +60,26 @@ void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_ve
   tau.noalias() += rel.BT * sc.lam;
 }
 
-void motor_voltage(const Problem& pb, const Vec& tau, Vec& v) {
-  if (!pb.saturate) {
-    v = pb.Kv.cwiseProduct(tau);
-    return;
-  }
+void motor_voltage(const Problem& pb, const Vec& tau, const Vec& dtheta, const Vec& cur, Vec& v,
+                   Vec& dv_di) {
   v.resize(pb.n);
+  dv_di.setZero(pb.n);
   for (int j = 0; j < pb.n; ++j) {
     const double lim = pb.effort_limit[j];
-    const double tj = std::isinf(lim) ? tau[j] : std::fmin(std::fmax(tau[j], -lim), lim);
-    const double vj = pb.Kv[j] * tj;
+    const double tj =
+        pb.saturate && !std::isinf(lim) ? std::fmin(std::fmax(tau[j], -lim), lim) : tau[j];
+    double vj = pb.Kv[j] * tj;                                            // Eq. 25
+    if (pb.current_loop) {
+      // a current-controlled drive: back-EMF feedforward and current feedback
+      vj += pb.Km[j] * dtheta[j] + pb.current_gain[j] * (tj / pb.Km[j] - cur[j]);
+      dv_di[j] = -pb.current_gain[j];
+    }
     const double vl = pb.voltage_limit[j];
-    v[j] = std::isinf(vl) ? vj : std::fmin(std::fmax(vj, -vl), vl);
+    if (pb.saturate && !std::isinf(vl) && std::fabs(vj) > vl) {
+      vj = std::copysign(vl, vj);
+      dv_di[j] = 0.0;
+    }
+    v[j] = vj;
   }
 }
 

@@ -162,6 +162,7 @@ std::unique_ptr<Problem> parse(const nb::dict& d) {
   pb->saturate = flag(d, "saturate");
   pb->effort_limit = vec(d, "effort_limit_Nm", n);
   pb->voltage_limit = vec(d, "voltage_limit_V", n);
+  pb->current_gain = vec(d, "current_loop_gain_V_per_A", n);
   pb->lift_off_continue = flag(d, "lift_off_continue");
   pb->lift_off_gap = number(d, "lift_off_gap_m");
   pb->estimator = flag(d, "estimator");

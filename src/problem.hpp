@@ -44,6 +44,7 @@ struct Problem {
   bool weighted_inverse = false, braced = false, free_gravity_compensation = false;
   bool saturate = false;
   Vec effort_limit, voltage_limit;    //!< (n,) [N m], [V]
+  Vec current_gain;                   //!< (n,) K_i of a current-controlled drive [V/A] (0: Eq. 25)
   bool lift_off_continue = false;
   double lift_off_gap = 0.001;        //!< [m]
   bool estimator = false;
@@ -61,6 +62,7 @@ struct Problem {
   Vec P;                              //!< (p,) 1/|n_k|
   std::vector<int> online_slot;       //!< (p,) index among the online braces, -1 when fixed
   int n_online = 0;
+  bool current_loop = false;          //!< any K_i > 0: v = K_v tau + K_m theta_dot + K_i (tau / K_m - i)
 
   //! Checks what the shapes cannot (ranges, monotone times) and fills the derived fields.
   //! Throws std::invalid_argument with a one-line message naming the field.

@@ -155,7 +155,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
     if (pb.free_gravity_compensation) tau += gravity_torque(bt_, g_w, m_hat);
   }
   Vec& v = v_;
-  motor_voltage(pb, tau, v);                                                   // Eq. 25
+  motor_voltage(pb, tau, dtheta, cur, v, dv_di_);                              // Eq. 25
 
   // the plant (Eq. 1, 20, 21)
   tau_m_ = pb.Km.cwiseProduct(cur);
@@ -234,11 +234,12 @@ void System::current_columns(const Vec& y, Mat& out) const {
     G.noalias() += rel_plant_.WT * dfn;
   }
   out.middleRows(n, n) = plant_.llt.solve(G);                                 // Eq. 20
-  for (int k = 0; k < n; ++k) out(2 * n + k, k) = -pb.R[k] / pb.L[k];          // Eq. 21
+  for (int k = 0; k < n; ++k)
+    out(2 * n + k, k) = (dv_di_[k] - pb.R[k]) / pb.L[k];                     // Eq. 21
   if (pb.estimator) out.middleRows(i_phat, n) = G;
   const int qo = nd;
   for (int k = 0; k < n; ++k) {
-    out(qo + k, k) = v_[k];                        // v_k i_k (v does not depend on i)
+    out(qo + k, k) = v_[k] + cur[k] * dv_di_[k];   // v_k i_k (v_k depends on i_k with a current loop)
     out(qo + n, k) = 2.0 * pb.R[k] * cur[k];       // R i^2
   }
   for (int j = 0; j < s; ++j) {

@@ -37,6 +37,7 @@ ROUND = {"fig4_braced": 30.0}
 # the case of issue 8 that really stops with Painlevé: case A, y_d2 = 0.2 m, 1.0 kg
 PAINLEVE = ("fig16_base", "braces.0.initial_m=[0.2,0.0]", "braces.0.target_m=[0.2,0.0]",
             "target.center_m=[0.8,0.5]", "hand.initial_m=[0.8,0.5]", "payload_kg=1.0")
+CURRENT_LOOP = "motor.current_loop_gain_V_per_A=20"
 NORMAL2 = ("fig4_braced", "braces.0.normal=[0,0,2]", "numerics.baumgarte_alpha=10",
            "numerics.baumgarte_beta=35")
 
@@ -113,6 +114,9 @@ RHS_CASES = {
     "planar6r_two_braces": (("planar6r_two_braces",), None),
     "planar6r, brace 1 lifted, still braced": (("planar6r_two_braces",), ((0,), (0, 1))),
     "ur5_table_braced (inertia-weighted)": (("ur5_table_braced",), None),
+    "fig4_braced, current loop K_i 20 V/A": (("fig4_braced", CURRENT_LOOP), None),
+    "fig4_free, current loop, saturated": (("fig4_free", CURRENT_LOOP, "limits=\"saturate\"",
+                                            "motor.voltage_limit_V=8.0"), None),
 }
 
 
@@ -365,7 +369,9 @@ def test_fig4_free_run(free_python: SimulationResult) -> None:
     (*NORMAL2, "duration_s=10"),
     ("planar6r_two_braces", "duration_s=10"),
     ("ur5_table_braced", "duration_s=10"),
-], ids=["normal [0,0,2] alpha 10 beta 35", "planar6r_two_braces", "ur5_table_braced"])
+    ("fig4_braced", CURRENT_LOOP, "duration_s=3"),
+], ids=["normal [0,0,2] alpha 10 beta 35", "planar6r_two_braces", "ur5_table_braced",
+        "current loop"])
 def test_runs_equal_the_python_engines(args: tuple[str, ...]) -> None:
     sim, pb = _build(*args)
     s = native.run(pb)
@@ -526,7 +532,9 @@ def test_progress_is_called_a_few_times_per_simulated_second() -> None:
 
 
 @pytest.mark.parametrize("args", [("fig4_braced", "payload_kg=0.4"), ("planar6r_two_braces",),
-                                  ("fig4_free",)])
+                                  ("fig4_free",), ("fig4_braced", CURRENT_LOOP),
+                                  ("fig4_free", CURRENT_LOOP, 'limits="saturate"',
+                                   "motor.voltage_limit_V=8.0")])
 def test_analytic_current_columns_equal_finite_differences(args: tuple[str, ...]) -> None:
     """The integrator's Jacobian takes d f / d i analytically at a step's end: it equals the
     finite-difference columns (every row: dynamics, estimator-free quadratures)."""
