@@ -10,37 +10,60 @@
 namespace bracing {
 
 void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dtheta,
-                      const std::vector<char>& which, BraceKinematics& kin) {
+                      BraceKinematics& kin, bool same_configuration) {
   const int p = pb.p, n = pb.n;
+  if (!same_configuration || kin.Cq.rows() != p) {
+    kin.C.resize(p);
+    kin.Cq.resize(p, n);
+    for (int k = 0; k < p; ++k) {
+      const PointTerms& pt = body.brace[k];
+      const Vec3& nk = pb.normals[k];
+      kin.C[k] = nk.dot(pt.r) - pb.offsets[k];                          // Eq. 2
+      kin.Cq.row(k).noalias() = nk.transpose() * pt.J;                   // Eq. 12
+    }
+  }
   kin.rdot.resize(p);
   kin.s.resize(p);
-  kin.C.resize(p);
   kin.Cdot.resize(p);
   kin.drift.resize(p);
-  kin.Cq.resize(p, n);
   kin.JtT.resize(n, p);
   const double w2 = pb.slip_width * pb.slip_width;
   for (int k = 0; k < p; ++k) {
     const PointTerms& pt = body.brace[k];
     const Vec3& nk = pb.normals[k];
-    kin.C[k] = nk.dot(pt.r) - pb.offsets[k];                            // Eq. 2
-    if (!which[k]) continue;
     kin.rdot[k].noalias() = pt.J * dtheta;
     kin.Cdot[k] = nk.dot(kin.rdot[k]);
     kin.drift[k] = nk.dot(pt.a0);                                        // Eq. 12
     const Vec3& u = pb.unit_normals[k];
     const Vec3 vt = kin.rdot[k] - u.dot(kin.rdot[k]) * u;
     kin.s[k] = vt / std::sqrt(vt.squaredNorm() + w2);                    // Eq. 6
-    kin.Cq.row(k).noalias() = nk.transpose() * pt.J;
     kin.JtT.col(k).noalias() = pt.J.transpose() * kin.s[k];             // Eq. 8
   }
 }
 
 void force_relation(const Problem& pb, const BraceKinematics& kin, const std::vector<int>& set,
-                    const Eigen::LLT<Mat>& llt, const Vec& bias, ForceRelation& out) {
+                    const Eigen::LLT<Mat>& llt, const void* factor, long stamp, const Vec& bias,
+                    ForceRelation& out) {
   const int s = static_cast<int>(set.size()), n = pb.n;
-  out.set = set;
-  out.Cq.resize(s, n);
+  if (out.factor != factor || out.stamp != stamp || out.set != set) {
+    // the configuration part: Cq, B^T = M^-1 Cq^T (Eq. 16), M_c = Cq M^-1 Cq^T (Eq. 15), B B^T
+    out.set = set;
+    out.Cq.resize(s, n);
+    for (int j = 0; j < s; ++j) out.Cq.row(j) = kin.Cq.row(set[j]);
+    out.BT = out.Cq.transpose();
+    llt.solveInPlace(out.BT);
+    out.Mc.resize(s, s);
+    out.Mc.noalias() = out.Cq * out.BT;
+    out.BBt.resize(s, s);
+    out.BBt.noalias() = out.BT.transpose() * out.BT;
+    if (s > 1) {
+      out.Mc_lu.compute(out.Mc);
+      out.BBt_lu.compute(out.BBt);
+    }
+    out.factor = factor;
+    out.stamp = stamp;
+  }
+  // the velocity part: J_t^T, W, the Baumgarte drift, A (Eq. 19) and a (Eq. 17)
   out.WT.resize(n, s);
   out.a.resize(s);
   Mat& JtT = out.JtT;
@@ -49,14 +72,11 @@ void force_relation(const Problem& pb, const BraceKinematics& kin, const std::ve
   drift_total.resize(s);
   for (int j = 0; j < s; ++j) {
     const int k = set[j];
-    out.Cq.row(j) = kin.Cq.row(k);
     JtT.col(j) = kin.JtT.col(k);
-    out.WT.col(j) = kin.Cq.row(k).transpose() * pb.P[k] - kin.JtT.col(k) * pb.friction_K[k];
+    out.WT.col(j) = out.Cq.row(j).transpose() * pb.P[k] - kin.JtT.col(k) * pb.friction_K[k];
     drift_total[j] = kin.drift[k] + 2.0 * pb.alpha * kin.Cdot[k] +
                      pb.beta * pb.beta * kin.C[k];                     // Baumgarte
   }
-  out.BT = llt.solve(out.Cq.transpose());                               // Eq. 16
-  out.Mc.noalias() = out.Cq * out.BT;                                   // Eq. 15
   Mat& BJt = out.BJt;
   BJt.resize(s, s);
   BJt.noalias() = out.BT.transpose() * JtT;
@@ -64,6 +84,7 @@ void force_relation(const Problem& pb, const BraceKinematics& kin, const std::ve
   for (int i = 0; i < s; ++i)
     for (int j = 0; j < s; ++j)
       out.A(i, j) = out.Mc(i, j) * pb.P[set[j]] - BJt(i, j) * pb.friction_K[set[j]];  // Eq. 19
+  if (s > 1) out.A_lu.compute(out.A);
   out.a.noalias() = out.BT.transpose() * bias;
   out.a -= drift_total;                                                 // Eq. 17
 }
@@ -74,7 +95,7 @@ void brace_force(const ForceRelation& rel, const Vec& tau, Vec& fn) {
   if (rel.size() == 1)
     fn[0] /= rel.A(0, 0);
   else
-    fn = rel.A.partialPivLu().solve(fn);
+    fn = rel.A_lu.solve(Vec(fn));  // p >= 2 only
 }
 
 void painleve_margin(const Problem& pb, const ForceRelation& rel, double& a_min, double& r_min) {

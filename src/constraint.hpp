@@ -5,13 +5,14 @@
 #include <vector>
 
 #include <Eigen/Cholesky>
+#include <Eigen/LU>
 
 #include "problem.hpp"
 #include "rigid_body.hpp"
 
 namespace bracing {
 
-//! Eq. 2-12 for the p brace points (entries valid for the points computed).
+//! Eq. 2-12 for the p brace points.
 struct BraceKinematics {
   std::vector<Vec3> rdot;  //!< r_dot_k = J_k theta_dot [m/s]
   std::vector<Vec3> s;     //!< regularised sliding direction s_k of Eq. 6 [-]
@@ -22,27 +23,40 @@ struct BraceKinematics {
   Mat JtT;                 //!< (n, p) columns J_k^T s_k (Eq. 6, 8)
 };
 
-//! Fills ``kin`` for the points with ``which[k]`` (their J, a0 must be in ``body``).
+//! Fills ``kin`` for every brace point from ``body``; ``same_configuration``: C and Cq are those
+//! of the last call (body's q did not change), only the velocity terms are computed again.
 void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dtheta,
-                      const std::vector<char>& which, BraceKinematics& kin);
+                      BraceKinematics& kin, bool same_configuration = false);
 
-//! Eq. 15-19 over a set of brace points, with the Baumgarte drift of problem.py.
+//! Eq. 15-19 over a set of brace points, with the Baumgarte drift of problem.py. The
+//! configuration part (Cq, B^T, M_c and B B^T) depends on q and the mass matrix only; it is kept
+//! while the set and the factor of M (``factor``, its ``stamp``) stay the same, so the
+//! theta_dot probes of the Jacobian compute only the velocity part (J_t, A, W, a).
 struct ForceRelation {
   std::vector<int> set;  //!< the points, in order
   Mat Cq;                //!< (s, n)
   Mat BT;                //!< (n, s) B^T = M^-1 Cq^T
   Mat Mc;                //!< (s, s) M_c = Cq M^-1 Cq^T (Eq. 15)
+  Mat BBt;               //!< (s, s) B B^T (the Moore-Penrose inverse of Eq. 23)
   Mat A;                 //!< (s, s) A = M_c P - B J_t^T K (Eq. 19)
   Mat WT;                //!< (n, s) J_c^T - J_t^T K: the columns Cq_k^T P_k - J_k^T s_k K_k
   Vec a;                 //!< (s,) a = B bias - drift_total (Eq. 17)
   int size() const { return static_cast<int>(set.size()); }
+  //! LU factors of A, M_c, B B^T for s > 1 (M_c's and B B^T's with the configuration part)
+  Eigen::PartialPivLU<Mat> A_lu, Mc_lu, BBt_lu;
+  // what the configuration part was computed with
+  const void* factor = nullptr;
+  long stamp = -1;
   // scratch (kept to avoid allocations in the hot path)
   Mat JtT, BJt;
   Vec drift_total;
 };
 
+//! ``llt``: the factor of M; ``factor`` and ``stamp`` identify it (LoadedModel's address and
+//! stamp), so that the configuration part is computed only when M or the set changed.
 void force_relation(const Problem& pb, const BraceKinematics& kin, const std::vector<int>& set,
-                    const Eigen::LLT<Mat>& llt, const Vec& bias, ForceRelation& out);
+                    const Eigen::LLT<Mat>& llt, const void* factor, long stamp, const Vec& bias,
+                    ForceRelation& out);
 
 //! f_n [N] = A^-1 (a - B tau) (Eq. 1).
 void brace_force(const ForceRelation& rel, const Vec& tau, Vec& fn);

@@ -46,17 +46,15 @@ void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_ve
     if (s == 1)
       sc.lam = w / rel.Mc(0, 0);
     else
-      sc.lam = rel.Mc.partialPivLu().solve(w);
+      sc.lam = rel.Mc_lu.solve(w);
     tau.noalias() += rel.Cq.transpose() * sc.lam;
     return;
   }
   // tau = B^+ (a - A f_nd) + (I - B^+ B) p = p + B^T (B B^T)^-1 (a - A f_nd - B p)
-  sc.BBt.resize(s, s);
-  sc.BBt.noalias() = rel.BT.transpose() * rel.BT;
   if (s == 1)
-    sc.lam = w / sc.BBt(0, 0);
+    sc.lam = w / rel.BBt(0, 0);
   else
-    sc.lam = sc.BBt.partialPivLu().solve(w);
+    sc.lam = rel.BBt_lu.solve(w);
   tau.noalias() += rel.BT * sc.lam;
 }
 

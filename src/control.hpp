@@ -30,7 +30,6 @@ void add_brace_torque(const Problem& pb, const BodyTerms& body, const BraceKinem
 //! Scratch of bracing_torque (no allocation in the hot path).
 struct ControlScratch {
   Vec fnd, w, lam;
-  Mat BBt;
 };
 
 //! tau = Eq. 23 on the controller's force relation [N m].

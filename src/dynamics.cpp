@@ -10,6 +10,7 @@ bool LoadedModel::build(const BodyTerms& body, const Vec3& g_w, double mass, con
   bias = nle + D.cwiseProduct(dtheta);
   if (same_configuration && valid && mass == m) return true;
   m = mass;
+  ++stamp;
   M = body.M0;
   if (mass != 0.0) M.noalias() += mass * (Jp.transpose() * Jp);
   llt.compute(M);

@@ -21,6 +21,8 @@ struct LoadedModel {
   Eigen::LLT<Mat> llt;   //!< of M
 
   bool valid = false;    //!< M and llt hold the payload m of the configuration of ``body``
+  long stamp = 0;        //!< counts the factorisations (a ForceRelation keeps its own part while
+                         //!< the stamp is the one it was computed with)
 
   //! Returns false when M is not positive definite. ``same_configuration``: body's q is the one
   //! of the last build, so M and its factor stay when m does too.

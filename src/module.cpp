@@ -17,6 +17,7 @@
 #include "closed_loop.hpp"
 #include "integrate.hpp"
 #include "problem.hpp"
+#include "rigid_body.hpp"
 #include "simulate.hpp"
 #include "system.hpp"
 
@@ -360,6 +361,36 @@ nb::object impact(const nb::dict& problem, double t, nb::ndarray<const double, n
   return numpy(pr.sys->impact(t, pr.y, pr.sys->contact));
 }
 
+//! The rigid-body terms at (q, v) (RigidBody::compute with gravity and the payload point).
+nb::dict body_terms(const nb::dict& problem, nb::ndarray<const double, nb::c_contig> q,
+                    nb::ndarray<const double, nb::c_contig> v) {
+  std::unique_ptr<Problem> pb = parse(problem);
+  RigidBody body(pb->model_text, pb->hand_fid, pb->payload_fid, pb->brace_fids);
+  if (q.ndim() != 1 || static_cast<int>(q.shape(0)) != body.nq() || v.ndim() != 1 ||
+      static_cast<int>(v.shape(0)) != body.nv())
+    fail("body_terms: q (nq,), v (nv,)");
+  BodyTerms bt;
+  body.compute(Eigen::Map<const Vec>(q.data(), body.nq()), Eigen::Map<const Vec>(v.data(), body.nv()),
+               true, false, bt, true);
+  auto point = [](const PointTerms& pt) {
+    nb::dict d;
+    d["r"] = numpy(Vec(pt.r));
+    d["J"] = numpy(Mat(pt.J));
+    d["a0"] = numpy(Vec(pt.a0));
+    return d;
+  };
+  nb::dict out;
+  out["M"] = numpy(bt.M0);
+  out["nle"] = numpy(bt.nle0);
+  out["g"] = numpy(bt.g0);
+  out["hand"] = point(bt.hand);
+  out["payload"] = point(bt.payload);
+  nb::list braces;
+  for (const PointTerms& pt : bt.brace) braces.append(point(pt));
+  out["brace"] = braces;
+  return out;
+}
+
 //! Seconds per call of (a) the whole right-hand side, (b) its Pinocchio part alone, at one state
 //! (the benchmark's split of an evaluation).
 nb::dict rhs_timing(const nb::dict& problem, double t, nb::ndarray<const double, nb::c_contig> y,
@@ -374,11 +405,12 @@ nb::dict rhs_timing(const nb::dict& problem, double t, nb::ndarray<const double,
   }
   const auto t1 = std::chrono::steady_clock::now();
   BodyTerms bt;
-  std::vector<char> which(pr.pb->p, 1);
   const Vec dth = pr.y.segment(pr.pb->n, pr.pb->n);
+  Vec q;
   for (int k = 0; k < count; ++k) {
     y2[0] = pr.y[0] + 1e-9 * (k & 1);
-    pr.sys->body.compute(pr.sys->q_of(y2.head(pr.pb->n)), dth, which, false, false, bt);
+    pr.sys->q_into(y2.head(pr.pb->n), q);
+    pr.sys->body.compute(q, dth, false, false, bt);
   }
   const auto t2 = std::chrono::steady_clock::now();
   nb::dict out;
@@ -481,6 +513,8 @@ NB_MODULE(_native, m) {
         "The finite-difference Jacobian (ny, nd) and the analytic current columns (ny, n).");
   m.def("impact", &bracing::impact, "problem"_a, "t"_a, "y"_a, "contact"_a,
         "The plastic impact over the contact set: the state with theta_dot replaced.");
+  m.def("body_terms", &bracing::body_terms, "problem"_a, "q"_a, "v"_a,
+        "The rigid-body terms of the native core at (q, v): M, nle, g and the point terms.");
   m.def("rhs_timing", &bracing::rhs_timing, "problem"_a, "t"_a, "y"_a, "contact"_a,
         "control"_a, "count"_a, "Seconds per right-hand side and per Pinocchio part.");
   m.def("ode_test", &bracing::ode_test, "A"_a, "u"_a, "w"_a, "y0"_a, "t_out"_a, "method"_a,

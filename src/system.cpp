@@ -39,7 +39,6 @@ System::System(const Problem& problem)
   nquad = n + 4;
   ny = nd + nquad;
   g_w = body.gravity();
-  which_.assign(p, 0);
   b_.assign(p, Vec3::Zero());
   bdot_.assign(p, Vec3::Zero());
   q_ = Vec::Zero(body.nq());
@@ -99,18 +98,19 @@ namespace {
 void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   ++evaluations;
   dtheta_ = y.segment(n, n);
+  cur_ = y.segment(2 * n, n);
   const Vec& dtheta = dtheta_;
-  const auto cur = y.segment(2 * n, n);
+  const Vec& cur = cur_;
   q_into(y.head(n), q_);
-  std::fill(which_.begin(), which_.end(), 0);
-  for (const int k : control) which_[k] = 1;
   const bool free_law = control.empty();
   const bool need_g = pb.estimator || (free_law && pb.free_gravity_compensation);
-  body.compute(q_, dtheta, which_, need_g, pb.estimator, bt_, needs_payload_);
+  // at the q of the last evaluation (the Jacobian's theta_dot and t probes) the configuration
+  // terms are kept: M and its factor, the brace rows Cq, B^T, M_c (see rigid_body.hpp)
+  body.compute(q_, dtheta, need_g, pb.estimator, bt_, needs_payload_);
+  const bool same_q = bt_.same_q;
 
   const double m_plant = pb.payload_in(interval, t);
   const double m_hat = pb.estimator ? y[i_mhat] : m_plant;
-  const bool same_q = body.same_configuration();
   if (!plant_.build(bt_, g_w, m_plant, pb.D, dtheta, same_q) && checks)
     throw Stop("diverged", "diverged: the mass matrix is not positive definite", t);
   const bool own_ctrl = pb.estimator && m_hat != m_plant;
@@ -118,7 +118,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   if (own_ctrl && !ctrl_.build(bt_, g_w, m_hat, pb.D, dtheta, same_q && ctrl_.valid) && checks)
     throw Stop("diverged", "diverged: the controller's mass matrix is not positive definite", t);
   const LoadedModel& ctrl = own_ctrl ? ctrl_ : plant_;
-  brace_kinematics(pb, bt_, dtheta, which_, kin_);
+  brace_kinematics(pb, bt_, dtheta, kin_, same_q);
 
   // brace targets b_k and their rates
   for (int k = 0; k < p; ++k) {
@@ -134,7 +134,8 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
 
   // the plant's force relation (contact set)
   const bool in_contact = !contact.empty();
-  if (in_contact) force_relation(pb, kin_, contact, plant_.llt, plant_.bias, rel_plant_);
+  if (in_contact)
+    force_relation(pb, kin_, contact, plant_.llt, &plant_, plant_.stamp, plant_.bias, rel_plant_);
 
   // the controller (control set, its own payload)
   Vec3 rd, drd;
@@ -143,7 +144,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   if (!free_law) {
     const ForceRelation* rel = &rel_plant_;
     if (own_ctrl || control != contact) {
-      force_relation(pb, kin_, control, ctrl.llt, ctrl.bias, rel_ctrl_);
+      force_relation(pb, kin_, control, ctrl.llt, &ctrl, ctrl.stamp, ctrl.bias, rel_ctrl_);
       rel = &rel_ctrl_;
     }
     Vec& p_vec = scratch_;
@@ -176,10 +177,11 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   f.segment(2 * n, n) =
       (v - pb.R.cwiseProduct(cur) - pb.Km.cwiseProduct(dtheta)).cwiseQuotient(pb.L);
   if (pb.estimator) {
-    const Vec tau_c = in_contact ? Vec(rel_plant_.WT * fn_) : Vec(Vec::Zero(n));
+    tau_c_.setZero(n);
+    if (in_contact) tau_c_.noalias() = rel_plant_.WT * fn_;
     Vec dp_hat;
     double dm_hat = 0.0;
-    observer_rates(pb, bt_, g_w, dtheta, tau_m_, tau_c, y.segment(i_phat, n), y[i_mhat], dp_hat,
+    observer_rates(pb, bt_, g_w, dtheta, tau_m_, tau_c_, y.segment(i_phat, n), y[i_mhat], dp_hat,
                    dm_hat);
     f.segment(i_phat, n) = dp_hat;
     f[i_mhat] = dm_hat;
@@ -202,7 +204,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   f[qo + n + 3] = work;
 
   if (aux != nullptr) {
-    aux->fn = Vec::Zero(p);
+    aux->fn.setZero(p);
     for (int j = 0; j < static_cast<int>(contact.size()); ++j) aux->fn[contact[j]] = fn_[j];
     aux->v = v;
     aux->gap.resize(p);
@@ -221,19 +223,24 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   }
 }
 
-void System::current_columns(const Vec& y, Mat& out) const {
+void System::current_columns(const Vec& y, Mat& out) {
   const auto cur = y.segment(2 * n, n);
   out.setZero(ny, n);
   // G = K_m + (J_c^T - J_t^T K) d f_n / d i,  d f_n / d i = -A^-1 B K_m  (Eq. 1)
-  Mat dfn;  // (s, n)
-  Mat G = pb.Km.asDiagonal();
+  Mat& G = G_;     // (n, n)
+  Mat& dfn = dfn_;  // (s, n)
+  G = pb.Km.asDiagonal();
   const int s = static_cast<int>(contact.size());
   if (s > 0) {
-    const Mat BKm = rel_plant_.BT.transpose() * pb.Km.asDiagonal();
-    dfn = s == 1 ? Mat(-BKm / rel_plant_.A(0, 0)) : Mat(-rel_plant_.A.partialPivLu().solve(BKm));
+    dfn.noalias() = rel_plant_.BT.transpose() * pb.Km.asDiagonal();
+    if (s == 1)
+      dfn *= -1.0 / rel_plant_.A(0, 0);
+    else
+      dfn = -rel_plant_.A_lu.solve(Mat(dfn));
     G.noalias() += rel_plant_.WT * dfn;
   }
-  out.middleRows(n, n) = plant_.llt.solve(G);                                 // Eq. 20
+  out.middleRows(n, n) = G;
+  plant_.llt.solveInPlace(out.middleRows(n, n));                             // Eq. 20
   for (int k = 0; k < n; ++k)
     out(2 * n + k, k) = (dv_di_[k] - pb.R[k]) / pb.L[k];                     // Eq. 21
   if (pb.estimator) out.middleRows(i_phat, n) = G;
@@ -253,12 +260,10 @@ void System::current_columns(const Vec& y, Mat& out) const {
 
 Vec System::impact(double t, const Vec& y, const std::vector<int>& set) {
   const Vec dtheta = y.segment(n, n);
-  std::fill(which_.begin(), which_.end(), 0);
-  for (const int k : set) which_[k] = 1;
-  body.compute(q_of(y.head(n)), dtheta, which_, false, false, bt_);
+  body.compute(q_of(y.head(n)), dtheta, false, false, bt_);
   if (!plant_.build(bt_, g_w, pb.payload_in(interval, t), pb.D, dtheta))
     throw Stop("diverged", "diverged: the mass matrix is not positive definite", t);
-  brace_kinematics(pb, bt_, dtheta, which_, kin_);
+  brace_kinematics(pb, bt_, dtheta, kin_);
   Mat Cq(set.size(), n);
   for (std::size_t j = 0; j < set.size(); ++j) Cq.row(static_cast<Eigen::Index>(j)) = kin_.Cq.row(set[j]);
   Vec out = y;

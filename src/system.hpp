@@ -66,7 +66,7 @@ class System {
   //! d f / d i (ny, n) at the state of the last eval() (analytic: the currents enter Eq. 1, 20,
   //! 21, the estimator and the quadratures linearly, the controller's torque not at all, the
   //! voltage only through the current loop's -K_i i).
-  void current_columns(const Vec& y, Mat& out) const;
+  void current_columns(const Vec& y, Mat& out);
   //! The plastic impact of problem.py over ``set`` (plant M at t): y with theta_dot replaced.
   Vec impact(double t, const Vec& y, const std::vector<int>& set);
 
@@ -77,10 +77,10 @@ class System {
   BraceKinematics kin_;
   LoadedModel plant_, ctrl_;
   ForceRelation rel_plant_, rel_ctrl_;
-  std::vector<char> which_;
   std::vector<Vec3> b_, bdot_;
-  Vec q_, fn_, tau_m_, ddtheta_, dtheta_, tau_, v_, dv_di_, scratch_;
+  Vec q_, fn_, tau_m_, ddtheta_, dtheta_, cur_, tau_, v_, dv_di_, tau_c_, scratch_;
   ControlScratch control_scratch_;
+  Mat G_, dfn_;
   bool needs_payload_ = true;  //!< a payload mass or an estimate (else J_P, a_P0 are not needed)
 };
 
