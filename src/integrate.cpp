@@ -177,8 +177,8 @@ void RosenbrockTableau::transform4(const double alpha[4][4], const double Gamma[
 }
 
 // ---------------------------------------------------------------------------- Jacobian
-void OdeSystem::fd_column(double t, const Vec& y, const Vec& f, int j, Mat& J, Vec& yp,
-                          Vec& fp) {
+double OdeSystem::fd_column(double t, const Vec& y, const Vec& f, int j, Mat& J, Vec& yp,
+                            Vec& fp) {
   const double root_eps = std::sqrt(std::numeric_limits<double>::epsilon());
   const double delta = root_eps * std::max(std::abs(y[j]), 0.1);
   yp[j] = y[j] + delta;
@@ -186,6 +186,7 @@ void OdeSystem::fd_column(double t, const Vec& y, const Vec& f, int j, Mat& J, V
   probe(t, yp, fp);
   J.col(j) = (fp - f) / dj;
   yp[j] = y[j];
+  return dj;
 }
 
 int OdeSystem::jacobian(double t, const Vec& y, const Vec& f, Mat& J) {
@@ -194,6 +195,13 @@ int OdeSystem::jacobian(double t, const Vec& y, const Vec& f, Mat& J) {
   Vec yp = y, fp(y.size());
   for (int j = 0; j < nd; ++j) fd_column(t, y, f, j, J, yp, fp);
   return nd;
+}
+
+double OdeSystem::time_derivative(double t, const Vec& y, const Vec& f, Vec& ft) {
+  const double dt = std::sqrt(std::numeric_limits<double>::epsilon()) * std::max(std::abs(t), 1.0);
+  probe(t + dt, y, ft);
+  ft = (ft - f) / dt;
+  return dt;
 }
 
 // ---------------------------------------------------------------------------- stepping
@@ -231,19 +239,8 @@ void Rosenbrock::step(double t_stop) {
     const bool last = h_ >= t_stop - t_ - eps;
     const double h = last ? t_stop - t_ : h_;
     const int age_limit = tab_.w_method ? set_.jacobian_age : 1;
-    if (!jac_valid_ || jac_age_ >= age_limit || (rejected_before && !jac_fresh_)) {
-      sys_.jacobian(t_, y_, f_, J_);
-      ++cnt_.jacobians;
-      jac_valid_ = jac_fresh_ = true;
-      jac_age_ = 0;
-      if (!tab_.w_method) {
-        // f_t by a forward difference in t (the dynamic states only)
-        const double dt = std::sqrt(std::numeric_limits<double>::epsilon()) *
-                          std::max(std::abs(t_), 1.0);
-        sys_.probe(t_ + dt, y_, yt_);
-        ft_ = (yt_ - f_) / dt;
-      }
-    }
+    if (!jac_valid_ || jac_age_ >= age_limit || (rejected_before && !jac_fresh_)) new_jacobian();
+    if (!rejected_before) jac_at_start_ = jac_fresh_;
     const double inv_hg = 1.0 / (h * tab_.gamma);
     W_ = -J_.topRows(nd_);
     W_.diagonal().array() += inv_hg;
@@ -289,6 +286,7 @@ void Rosenbrock::step(double t_stop) {
       ++cnt_.steps;
       ++jac_age_;
       jac_fresh_ = false;
+      if (set_.eager_jacobian && !tab_.w_method) new_jacobian();
       double fac = err > 1e-10 ? 0.9 * std::pow(err, -tab_.error_exponent) : 5.0;
       fac = std::min(rejected_before ? 1.0 : 5.0, std::max(0.2, fac));
       h_ = h * fac;
@@ -303,6 +301,14 @@ void Rosenbrock::step(double t_stop) {
       throw StepCollapse(buf);
     }
   }
+}
+
+void Rosenbrock::new_jacobian() {
+  sys_.jacobian(t_, y_, f_, J_);
+  ++cnt_.jacobians;
+  jac_valid_ = jac_fresh_ = true;
+  jac_age_ = 0;
+  if (!tab_.w_method) sys_.time_derivative(t_, y_, f_, ft_);  // RODAS4's d_i h f_t
 }
 
 void Rosenbrock::interpolate(double t, Vec& out) const {

@@ -70,10 +70,13 @@ class OdeSystem {
   //! of the explicit components below (they enter as a product, never the LU). Default: forward
   //! differences with probe(), steps sqrt(eps) max(|y_j|, 0.1). Returns the evaluations used.
   virtual int jacobian(double t, const Vec& y, const Vec& f, Mat& J);
+  //! f_t = d f / d t at (t, y), f = f(t, y), after jacobian() at the same point (the Rosenbrock
+  //! methods' d_i h f_t). Default: a forward difference with probe(); returns its step [s].
+  virtual double time_derivative(double t, const Vec& y, const Vec& f, Vec& ft);
 
  protected:
-  //! Column j of J by a forward difference (J sized (size, stiff_size)).
-  void fd_column(double t, const Vec& y, const Vec& f, int j, Mat& J, Vec& yp, Vec& fp);
+  //! Column j of J by a forward difference (J sized (size, stiff_size)); returns the step taken.
+  double fd_column(double t, const Vec& y, const Vec& f, int j, Mat& J, Vec& yp, Vec& fp);
 };
 
 struct IntegratorSettings {
@@ -83,6 +86,12 @@ struct IntegratorSettings {
   int jacobian_age = 4;         //!< accepted steps a Jacobian serves at most
   std::string method = "rodas4";
   bool control_quadratures = true;  //!< the explicit components enter the error norm
+  //! the Jacobian of an accepted step's end right away, not when the next step starts (the same
+  //! Jacobian; the dense outputs of the closed loop take their derivatives from it)
+  bool eager_jacobian = false;
+  //! the samples take v and f_n from their cubic Hermite between the output points of a step's
+  //! ends (else: one evaluation per sample at the interpolated state)
+  bool interpolate_outputs = true;
 };
 
 struct Counters {
@@ -105,6 +114,8 @@ class Rosenbrock {
   void step(double t_stop);
   //! The state at t in [t_prev, t] of the last step (cubic Hermite).
   void interpolate(double t, Vec& out) const;
+  //! The Jacobian was evaluated at the last step's start and at its end (eager_jacobian).
+  bool jacobians_at_both_ends() const { return jac_at_start_ && jac_valid_ && jac_fresh_; }
 
   double t() const { return t_; }
   double t_prev() const { return t0_; }
@@ -113,6 +124,7 @@ class Rosenbrock {
   double next_step() const { return h_; }
 
  private:
+  void new_jacobian();  //!< J and f_t at the current point (t_, y_)
   OdeSystem& sys_;
   IntegratorSettings set_;
   Counters& cnt_;
@@ -125,6 +137,7 @@ class Rosenbrock {
   bool jac_valid_ = false;
   int jac_age_ = 0;
   bool jac_fresh_ = false;  // computed at the current point
+  bool jac_at_start_ = false;  // the last accepted step started with a fresh Jacobian
   Vec u_[RosenbrockTableau::kMaxStages], stage_y_, stage_f_, rhs_, y1_, err_, ft_, yt_;
 };
 

@@ -224,6 +224,8 @@ IntegratorSettings settings_from(const Problem& pb, const nb::dict& options) {
   if (options.contains("atol")) s.atol = nb::cast<double>(options["atol"]);
   if (options.contains("control_quadratures"))
     s.control_quadratures = nb::cast<bool>(options["control_quadratures"]);
+  if (options.contains("interpolate_outputs"))
+    s.interpolate_outputs = nb::cast<bool>(options["interpolate_outputs"]);
   if (s.jacobian_age < 1) fail("options.jacobian_age: must be >= 1");
   RosenbrockTableau::by_name(s.method);  // checks the name
   return s;
@@ -391,31 +393,49 @@ nb::dict body_terms(const nb::dict& problem, nb::ndarray<const double, nb::c_con
   return out;
 }
 
-//! Seconds per call of (a) the whole right-hand side, (b) its Pinocchio part alone, at one state
-//! (the benchmark's split of an evaluation).
+//! Seconds per call of (a) the whole right-hand side at a new configuration, (b) its Pinocchio
+//! part alone, (c) the right-hand side at the configuration of the call before (a theta_dot probe
+//! of the Jacobian), (d) at the same q and theta_dot (the f_t probe), at one state (the
+//! benchmark's split of an evaluation).
 nb::dict rhs_timing(const nb::dict& problem, double t, nb::ndarray<const double, nb::c_contig> y,
                     const std::vector<int>& contact, const std::vector<int>& control, int count) {
   Probe pr = probe(problem, t, y, contact, control);
   Vec f;
   Vec y2 = pr.y;
-  const auto t0 = std::chrono::steady_clock::now();
+  const int n = pr.pb->n;
+  using clock = std::chrono::steady_clock;
+  const auto t0 = clock::now();
   for (int k = 0; k < count; ++k) {
     y2[0] = pr.y[0] + 1e-9 * (k & 1);  // a new configuration each call
     pr.sys->eval(t, y2, f, nullptr, false);
   }
-  const auto t1 = std::chrono::steady_clock::now();
+  const auto t1 = clock::now();
   BodyTerms bt;
-  const Vec dth = pr.y.segment(pr.pb->n, pr.pb->n);
+  const Vec dth = pr.y.segment(n, n);
   Vec q;
   for (int k = 0; k < count; ++k) {
     y2[0] = pr.y[0] + 1e-9 * (k & 1);
-    pr.sys->q_into(y2.head(pr.pb->n), q);
+    pr.sys->q_into(y2.head(n), q);
     pr.sys->body.compute(q, dth, false, false, bt);
   }
-  const auto t2 = std::chrono::steady_clock::now();
+  const auto t2 = clock::now();
+  y2 = pr.y;
+  for (int k = 0; k < count; ++k) {
+    y2[n] = pr.y[n] + 1e-9 * (k & 1);  // a new theta_dot each call
+    pr.sys->eval(t, y2, f, nullptr, false);
+  }
+  const auto t3 = clock::now();
+  y2 = pr.y;
+  for (int k = 0; k < count; ++k) pr.sys->eval(t + 1e-9 * (k & 1), y2, f, nullptr, false);
+  const auto t4 = clock::now();
+  auto per = [count](clock::time_point a, clock::time_point b) {
+    return std::chrono::duration<double>(b - a).count() / count;
+  };
   nb::dict out;
-  out["rhs_s"] = std::chrono::duration<double>(t1 - t0).count() / count;
-  out["pinocchio_s"] = std::chrono::duration<double>(t2 - t1).count() / count;
+  out["rhs_s"] = per(t0, t1);
+  out["pinocchio_s"] = per(t1, t2);
+  out["same_q_s"] = per(t2, t3);
+  out["same_qv_s"] = per(t3, t4);
   return out;
 }
 

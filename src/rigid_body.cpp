@@ -189,4 +189,17 @@ void RigidBody::compute(const Vec& q, const Vec& v, bool with_gravity, bool with
         pin::computeCoriolisMatrix(s.model, s.data_ref, q, v).transpose() * v;
 }
 
+void RigidBody::positions(const Vec& q, Vec3& hand, std::vector<Vec3>& brace) {
+  Impl& s = *impl_;
+  pin::forwardKinematics(s.model, s.data_ref, q);
+  auto at = [&s](int fid) {
+    const pin::Frame& frame = s.model.frames[static_cast<std::size_t>(fid)];
+    const pin::SE3& oMi = s.data_ref.oMi[frame.parentJoint];
+    return Vec3(oMi.rotation() * frame.placement.translation() + oMi.translation());
+  };
+  hand = at(s.hand_fid);
+  brace.resize(s.brace_fids.size());
+  for (std::size_t k = 0; k < brace.size(); ++k) brace[k] = at(s.brace_fids[k]);
+}
+
 }  // namespace bracing

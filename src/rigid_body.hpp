@@ -61,6 +61,10 @@ class RigidBody {
   void compute(const Vec& q, const Vec& v, bool with_gravity, bool with_coriolis,
                BodyTerms& out, bool with_payload = true);
 
+  //! The positions [m] of the hand and the brace points at q alone (forward kinematics into a
+  //! Data of its own: the terms of compute() stay valid).
+  void positions(const Vec& q, Vec3& hand, std::vector<Vec3>& brace);
+
  private:
   struct Impl;
   std::unique_ptr<Impl> impl_;

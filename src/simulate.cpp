@@ -72,16 +72,42 @@ double first_step(double span, double max_step) {
   return std::min(max_step, 1e-3 * std::max(span, 1e-3));
 }
 
-//! Records the samples in (t_prev, t] of the integrator's last step (and > after).
-void record_step(const Rosenbrock& integ, ClosedLoop& ode, Recorder& rec, const Vec& t_out,
-                 double after, int& next, double eps) {
-  Vec ys, f;
+//! Scratch of record_step.
+struct SampleScratch {
+  Vec y, z, f;
   Aux aux;
+};
+
+//! z at t [s] of the cubic Hermite through the output points a and b (a.t < t <= b.t), the
+//! interpolant of Rosenbrock::interpolate.
+void hermite(const OutputPoint& a, const OutputPoint& b, double t, Vec& z) {
+  const double h = b.t - a.t, th = (t - a.t) / h, th1 = th - 1.0;
+  z = (1.0 - th) * a.z + th * b.z +
+      (th * th1) * ((1.0 - 2.0 * th) * (b.z - a.z) + (th1 * h) * a.dz + (th * h) * b.dz);
+}
+
+//! Records the samples in (t_prev, t] of the integrator's last step (and > after): the states
+//! from the integrator's interpolant; the outputs v, f_n from their own cubic Hermite between the
+//! step's output points (the Jacobians at both ends, ClosedLoop) and the positions from the
+//! kinematics, or, without output points, from an evaluation at the sample.
+void record_step(const Rosenbrock& integ, ClosedLoop& ode, Recorder& rec, const Vec& t_out,
+                 double after, int& next, double eps, SampleScratch& sc) {
+  const OutputPoint *a = nullptr, *b = nullptr;
+  bool dense = false;
   while (next < rec.N && t_out[next] <= integ.t() + eps) {
-    if (t_out[next] > after) {
-      integ.interpolate(t_out[next], ys);
-      ode.sys.eval(t_out[next], ys, f, &aux, true);
-      rec.record(next, ys, aux, ode.sys);
+    const double t = t_out[next];
+    if (t > after) {
+      if (a == nullptr)
+        dense = integ.jacobians_at_both_ends() &&
+                ode.output_points(integ.t_prev(), integ.t(), a, b);
+      integ.interpolate(t, sc.y);
+      if (dense) {
+        hermite(*a, *b, t, sc.z);
+        ode.sys.sample_aux(t, sc.y, sc.z, sc.aux);
+      } else {
+        ode.sys.eval(t, sc.y, sc.f, &sc.aux, true);
+      }
+      rec.record(next, sc.y, sc.aux, ode.sys);
     }
     ++next;
   }
@@ -92,14 +118,17 @@ void record_step(const Rosenbrock& integ, ClosedLoop& ode, Recorder& rec, const 
 Vec advance(ClosedLoop& ode, const IntegratorSettings& settings, Counters& cnt, Recorder& rec,
             const Vec& t_out, double ta, const Vec& ya, double tb, bool record) {
   if (tb <= ta) return ya;
-  Rosenbrock integ(ode, settings, cnt);
+  IntegratorSettings set = settings;
+  set.eager_jacobian = record && settings.interpolate_outputs;  // the samples' output points
+  Rosenbrock integ(ode, set, cnt);
+  SampleScratch scratch;
   integ.start(ta, ya, first_step(tb - ta, settings.max_step));
   const double eps = 1e-12 * std::max(1.0, std::abs(tb));
   const double* begin = t_out.data();
   int next = static_cast<int>(std::upper_bound(begin, begin + rec.N, ta) - begin);
   while (integ.t() < tb - eps) {
     integ.step(tb);
-    if (record) record_step(integ, ode, rec, t_out, ta, next, eps);
+    if (record) record_step(integ, ode, rec, t_out, ta, next, eps, scratch);
   }
   return integ.y();
 }
@@ -136,6 +165,9 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
       rec.record(0, y, aux, sys);
     }
     ContactEvents events(ode, settings, res.counters, rec, t_out, y);
+    IntegratorSettings main_settings = settings;
+    main_settings.eager_jacobian = settings.interpolate_outputs;  // the samples' output points
+    SampleScratch scratch;
     int next = 1;
     double h = first_step(T, settings.max_step);
     try {
@@ -143,11 +175,11 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
         const double a = bounds[s], b = bounds[s + 1];
         if (!(b > a)) continue;
         sys.interval = pb.schedule_interval(0.5 * (a + b));
-        Rosenbrock integ(ode, settings, res.counters);
+        Rosenbrock integ(ode, main_settings, res.counters);
         integ.start(a, y, h);
         while (integ.t() < b - eps) {
           integ.step(b);
-          record_step(integ, ode, rec, t_out, -1.0, next, eps);
+          record_step(integ, ode, rec, t_out, -1.0, next, eps, scratch);
           if (pb.braced) {
             Vec ye = integ.y();
             if (events.on_step(integ.t(), ye, ode.end)) integ.restart(integ.t(), ye);

@@ -258,6 +258,43 @@ void System::current_columns(const Vec& y, Mat& out) {
   }
 }
 
+void System::outputs(Vec& z) const {
+  const Eigen::Index s = fn_.size();
+  z.resize(n + s);
+  z.head(n) = v_;
+  z.tail(s) = fn_;
+}
+
+void System::output_current_columns(Mat& out) const {
+  const Eigen::Index s = fn_.size();
+  out.setZero(n + s, n);
+  out.topRows(n).diagonal() = dv_di_;
+  if (s > 0) out.bottomRows(s) = dfn_;
+}
+
+void System::sample_aux(double t, const Vec& y, const Vec& z, Aux& aux) {
+  q_into(y.head(n), q_);
+  body.positions(q_, hand_r_, brace_r_);
+  aux.v = z.head(n);
+  aux.fn.setZero(p);
+  for (std::size_t j = 0; j < contact.size(); ++j)
+    aux.fn[contact[j]] = z[n + static_cast<Eigen::Index>(j)];
+  aux.gap.resize(p);
+  aux.brace_r = brace_r_;
+  aux.b.resize(p);
+  for (int k = 0; k < p; ++k) {
+    aux.gap[k] = (pb.normals[k].dot(brace_r_[k]) - pb.offsets[k]) * pb.P[k];  // Eq. 2
+    const int slot = pb.online_slot[k];
+    aux.b[k] = slot >= 0 ? Vec3(y.segment<3>(i_b + 3 * slot)) : pb.brace_target[k];
+  }
+  aux.hand = hand_r_;
+  Vec3 drd;
+  circle_target(pb, t, aux.hand_d, drd);
+  aux.m_plant = pb.payload_in(interval, t);
+  aux.m_hat = pb.estimator ? y[i_mhat] : aux.m_plant;
+  aux.a_min = aux.r_min = 0.0;
+}
+
 Vec System::impact(double t, const Vec& y, const std::vector<int>& set) {
   const Vec dtheta = y.segment(n, n);
   body.compute(q_of(y.head(n)), dtheta, false, false, bt_);

@@ -67,6 +67,13 @@ class System {
   //! 21, the estimator and the quadratures linearly, the controller's torque not at all, the
   //! voltage only through the current loop's -K_i i).
   void current_columns(const Vec& y, Mat& out);
+  //! The outputs z = (v (n), f_n of the contact set (s)) of the last eval() [V], [N].
+  void outputs(Vec& z) const;
+  //! d z / d i ((n + s), n) at the state of the last eval() (after current_columns()).
+  void output_current_columns(Mat& out) const;
+  //! The by-products of a sample at (t, y) whose outputs z (v, f_n) are known (interpolated):
+  //! positions from the kinematics alone, targets, payloads. No stop checks.
+  void sample_aux(double t, const Vec& y, const Vec& z, Aux& aux);
   //! The plastic impact of problem.py over ``set`` (plant M at t): y with theta_dot replaced.
   Vec impact(double t, const Vec& y, const std::vector<int>& set);
 
@@ -81,6 +88,8 @@ class System {
   Vec q_, fn_, tau_m_, ddtheta_, dtheta_, cur_, tau_, v_, dv_di_, tau_c_, scratch_;
   ControlScratch control_scratch_;
   Mat G_, dfn_;
+  Vec3 hand_r_ = Vec3::Zero();
+  std::vector<Vec3> brace_r_;
   bool needs_payload_ = true;  //!< a payload mass or an estimate (else J_P, a_P0 are not needed)
 };
 

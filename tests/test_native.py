@@ -548,6 +548,26 @@ def test_analytic_current_columns_equal_finite_differences(args: tuple[str, ...]
         assert np.abs(cur - fd).max() < 1e-5 * np.abs(fd).max()   # the FD roundoff
 
 
+@pytest.mark.parametrize("args", [("fig4_braced",), ("fig4_free", "duration_s=10"),
+                                  ("lift_off_fast_circle", "lift_off=continue", "duration_s=6")])
+def test_interpolated_outputs_equal_evaluations_at_the_samples(args: tuple[str, ...]) -> None:
+    """The samples take v and f_n from their cubic Hermite between the steps (the derivatives from
+    the Jacobians at both ends): the same steps and states as a run that evaluates the right-hand
+    side at every sampled state, and v, f_n within 1e-6 of their scale of it (across lift-offs
+    and touch-downs too)."""
+    _, pb = _build(*args)
+    dense = native.run(pb)
+    exact = native.run(pb, interpolate_outputs=False)
+    assert dense.steps == exact.steps and dense.events == exact.events
+    assert dense.evaluations < exact.evaluations
+    for name in ("theta", "dtheta", "i", "energy_in", "losses", "hand", "brace", "constraint"):
+        assert np.array_equal(getattr(dense, name), getattr(exact, name), equal_nan=True), name
+    for name in ("v", "fn"):
+        a, b = getattr(dense, name), getattr(exact, name)
+        if b.size:
+            assert np.abs(a - b).max() <= 1e-6 * np.abs(b).max(), name
+
+
 def test_runs_in_threads_equal_serial_runs() -> None:
     """The GIL is released inside a run and each run owns its state: two runs in two threads give
     bit for bit the serial results (Dask's threads)."""

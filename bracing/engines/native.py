@@ -3,8 +3,9 @@
 
 It implements the equations of :mod:`bracing.problem` in one call per run, with the GIL
 released: the right-hand side of Eq. 20-22, the controllers of Eq. 23-25 and 31, the estimator and
-the online brace placement, a Rosenbrock-W integrator (ROS34PW2) with dense output, the energy
-quadratures and every contact event. It fills every field of :class:`~bracing.problem.Samples`.
+the online brace placement, a Rosenbrock integrator (RODAS4, an exact Jacobian every step) with
+dense output, the energy quadratures and every contact event. It fills every field of
+:class:`~bracing.problem.Samples`.
 
 ``available()`` is False when the extension was not built (no C++ compiler at install) or cannot
 be loaded; ``unavailable_reason()`` says why. The debug entry points (:func:`rhs`,
@@ -25,10 +26,13 @@ from bracing.errors import InvalidParameter
 from bracing.problem import Problem, Samples
 
 #: the native core's integrator options (run(..., **options)): ``method`` ("rodas4", the
-#: default, "ros34pw2" or "ros34pw3"), ``jacobian_age`` (accepted steps a Jacobian of a W-method
-#: serves), ``rtol``, ``atol`` (override the problem's), ``control_quadratures`` (the energy
-#: integrals enter the error norm, default True)
-OPTIONS = ("method", "jacobian_age", "rtol", "atol", "control_quadratures")
+#: default, "ros4", "ros34pw2" or "ros34pw3"), ``jacobian_age`` (accepted steps a Jacobian of a
+#: W-method serves), ``rtol``, ``atol`` (override the problem's), ``control_quadratures`` (the
+#: energy integrals enter the error norm, default True), ``interpolate_outputs`` (the samples take
+#: v and f_n from their cubic Hermite between the steps, default True; False: an evaluation at
+#: each sampled state)
+OPTIONS = ("method", "jacobian_age", "rtol", "atol", "control_quadratures",
+           "interpolate_outputs")
 
 
 @functools.cache
