@@ -26,6 +26,7 @@ class ClosedLoop : public OdeSystem {
   explicit ClosedLoop(System& system) : sys(system) {}
   int size() const override { return sys.ny; }
   int stiff_size() const override { return sys.nd; }
+  int second_order_size() const override { return sys.n; }  // theta' = theta_dot
   void rhs(double t, const Vec& y, Vec& f) override { sys.eval(t, y, f, nullptr, true); }
   void rhs_end(double t, const Vec& y, Vec& f) override {
     sys.eval(t, y, f, &end, true);

@@ -207,14 +207,15 @@ double OdeSystem::time_derivative(double t, const Vec& y, const Vec& f, Vec& ft)
 // ---------------------------------------------------------------------------- stepping
 Rosenbrock::Rosenbrock(OdeSystem& sys, const IntegratorSettings& settings, Counters& counters)
     : sys_(sys), set_(settings), cnt_(counters), tab_(RosenbrockTableau::by_name(settings.method)),
-      ny_(sys.size()), nd_(sys.stiff_size()), lu_(sys.stiff_size()) {
+      ny_(sys.size()), nd_(sys.stiff_size()), m_(sys.second_order_size()),
+      lu_(sys.stiff_size() - sys.second_order_size()) {
   for (auto& u : u_) u.resize(ny_);
   stage_y_.resize(ny_);
   stage_f_.resize(ny_);
   rhs_.resize(ny_);
   y1_.resize(ny_);
   err_.resize(ny_);
-  W_.resize(nd_, nd_);
+  W_.resize(nd_ - m_, nd_ - m_);
 }
 
 void Rosenbrock::start(double t, const Vec& y, double h0) {
@@ -241,9 +242,16 @@ void Rosenbrock::step(double t_stop) {
     const int age_limit = tab_.w_method ? set_.jacobian_age : 1;
     if (!jac_valid_ || jac_age_ >= age_limit || (rejected_before && !jac_fresh_)) new_jacobian();
     if (!rejected_before) jac_at_start_ = jac_fresh_;
-    const double inv_hg = 1.0 / (h * tab_.gamma);
-    W_ = -J_.topRows(nd_);
-    W_.diagonal().array() += inv_hg;
+    // the stage matrix W = I / (h gamma) - J of the dynamic states. With the second-order
+    // structure (J's first m rows are [0 I 0]: y_k' = y_{m+k}) the positions' stage values follow
+    // from the others, u_1 = h gamma (r_1 + u_2[:m]), and u_2 solves the reduced system
+    //   (I / (h gamma) - J_22 - h gamma J_21 E) u_2 = r_2 + h gamma J_21 r_1,  E u_2 = u_2[:m]
+    // (Hairer & Wanner's rodas.f, the M1 > 0 option): an LU of size nd - m instead of nd.
+    const double hg = h * tab_.gamma;
+    const int m = m_, r = nd_ - m_;
+    W_ = -J_.block(m, m, r, r);
+    W_.diagonal().array() += 1.0 / hg;
+    if (m > 0) W_.leftCols(m) -= hg * J_.block(m, 0, r, m);
     lu_.compute(W_);
     const int S = tab_.stages;
     for (int i = 0; i < S; ++i) {
@@ -257,9 +265,16 @@ void Rosenbrock::step(double t_stop) {
       rhs_ = stage_f_;
       for (int j = 0; j < i; ++j) rhs_ += (tab_.c[i][j] / h) * u_[j];
       if (tab_.d[i] != 0.0) rhs_ += (tab_.d[i] * h) * ft_;
-      u_[i].head(nd_) = lu_.solve(rhs_.head(nd_));
+      if (m > 0) {
+        rhs2_ = rhs_.segment(m, r);
+        rhs2_.noalias() += hg * (J_.block(m, 0, r, m) * rhs_.head(m));
+        u_[i].segment(m, r) = lu_.solve(rhs2_);
+        u_[i].head(m) = hg * (rhs_.head(m) + u_[i].segment(m, m));
+      } else {
+        u_[i].head(nd_) = lu_.solve(rhs_.head(nd_));
+      }
       u_[i].tail(ny_ - nd_) =
-          (h * tab_.gamma) * (rhs_.tail(ny_ - nd_) + J_.bottomRows(ny_ - nd_) * u_[i].head(nd_));
+          hg * (rhs_.tail(ny_ - nd_) + J_.bottomRows(ny_ - nd_) * u_[i].head(nd_));
     }
     y1_ = y_;
     err_.setZero();

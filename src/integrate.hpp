@@ -60,6 +60,9 @@ class OdeSystem {
   virtual ~OdeSystem() = default;
   virtual int size() const = 0;
   virtual int stiff_size() const = 0;
+  //! m: the first m components are positions whose rates are the next m components
+  //! (y_k' = y_{m+k}, a second-order system), so the stage systems shrink by m (see step()).
+  virtual int second_order_size() const { return 0; }
   //! f(t, y); may throw to end the integration.
   virtual void rhs(double t, const Vec& y, Vec& f) = 0;
   //! f at an accepted step's end (the system may keep by-products); defaults to rhs.
@@ -129,7 +132,7 @@ class Rosenbrock {
   IntegratorSettings set_;
   Counters& cnt_;
   RosenbrockTableau tab_;
-  int ny_, nd_;
+  int ny_, nd_, m_;  // sizes: all, dynamic (stiff), second-order positions
   double t_ = 0.0, t0_ = 0.0, h_ = 0.0;
   Vec y_, f_, y0_, f0_;
   Mat J_, W_;
@@ -138,7 +141,7 @@ class Rosenbrock {
   int jac_age_ = 0;
   bool jac_fresh_ = false;  // computed at the current point
   bool jac_at_start_ = false;  // the last accepted step started with a fresh Jacobian
-  Vec u_[RosenbrockTableau::kMaxStages], stage_y_, stage_f_, rhs_, y1_, err_, ft_, yt_;
+  Vec u_[RosenbrockTableau::kMaxStages], stage_y_, stage_f_, rhs_, rhs2_, y1_, err_, ft_;
 };
 
 }  // namespace bracing

@@ -6,8 +6,6 @@
 
 #include <pinocchio/multibody.hpp>
 #include <pinocchio/algorithm/crba.hpp>
-#include <pinocchio/algorithm/frames.hpp>
-#include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
@@ -34,8 +32,7 @@ bool supported_joint(const std::string& shortname) {
 struct RigidBody::Impl {
   pin::Model model;
   pin::Data data;
-  pin::Data data_ref;  // computeCoriolisMatrix and the reference route rewrite the kinematics
-  pin::Data::Matrix6x J6;
+  pin::Data data_ref;  // computeCoriolisMatrix and positions() rewrite the kinematics
   int hand_fid = 0, payload_fid = 0;
   std::vector<int> brace_fids;
   std::vector<int> col;  // col[i]: the velocity index of joint i (one degree of freedom each)
@@ -46,15 +43,18 @@ struct RigidBody::Impl {
   bool have_g = false, have_payload = false, have_coriolis = false;
 
   //! Position and linear LWA Jacobian of a frame (after crba: data.oMi and the world joint
-  //! Jacobians data.J are current).
+  //! Jacobians data.J are current): the velocity of the point r from joint j's world column
+  //! (v_j at the world origin, omega_j) is v_j + omega_j x r, for the joints that support it.
   void place(int fid, PointTerms& out) {
     const pin::Frame& frame = model.frames[static_cast<std::size_t>(fid)];
     const pin::SE3& oMi = data.oMi[frame.parentJoint];
     out.r = oMi.rotation() * frame.placement.translation() + oMi.translation();
-    J6.setZero();
-    pin::getFrameJacobian(model, data, static_cast<pin::FrameIndex>(fid),
-                          pin::LOCAL_WORLD_ALIGNED, J6);
-    out.J = J6.topRows<3>();
+    out.J.setZero(3, model.nv);
+    for (const pin::JointIndex j : model.supports[frame.parentJoint]) {
+      if (j == 0) continue;
+      const auto Sj = data.J.col(col[j]);
+      out.J.col(col[j]) = Sj.head<3>() + Sj.tail<3>().cross(out.r);
+    }
   }
 
   //! Configuration terms at q: M + J_m (crba, WORLD convention: it leaves the placements oMi,
@@ -159,7 +159,6 @@ RigidBody::RigidBody(const std::string& model_text, int hand_fid, int payload_fi
   }
   s.data = pin::Data(s.model);
   s.data_ref = pin::Data(s.model);
-  s.J6 = pin::Data::Matrix6x::Zero(6, s.model.nv);
   s.hand_fid = hand_fid;
   s.payload_fid = payload_fid;
   s.brace_fids = brace_fids;
