@@ -37,6 +37,22 @@ struct RigidBody::Impl {
   std::vector<int> brace_fids;
   std::vector<int> col;  // col[i]: the velocity index of joint i (one degree of freedom each)
 
+  //! Body i at the current configuration, world frame: mass, centre of mass, rotational inertia
+  //! about the centre of mass, and joint i's motion subspace (linear part at the world origin,
+  //! angular part) from crba's data.J.
+  struct Body {
+    double m = 0.0;
+    Vec3 c = Vec3::Zero(), sv = Vec3::Zero(), sw = Vec3::Zero();
+    Mat3 I = Mat3::Zero();
+    int col = 0;
+    int parent = 0;
+  };
+  std::vector<Body> bodies;  // indexed by joint, 0 is the universe
+  // the velocity recursion's joint quantities (world frame, at the world origin): angular
+  // velocity w, linear velocity vo, angular acceleration dw, linear acceleration ao (theta_ddot = 0,
+  // no gravity); the force F and moment N about the origin each body's subtree exerts
+  std::vector<Vec3> w, vo, dw, ao, F, N;
+
   // what the BodyTerms of the last compute() hold: its address, q, v and the parts computed
   const BodyTerms* last_out = nullptr;
   Vec last_q, last_v;
@@ -64,8 +80,15 @@ struct RigidBody::Impl {
     pin::crba(model, data, q, pin::Convention::WORLD);
     out.M0 = data.M;
     out.M0.triangularView<Eigen::StrictlyLower>() = out.M0.transpose();
-    for (pin::JointIndex i = 1; i < static_cast<pin::JointIndex>(model.njoints); ++i)
-      data.oinertias[i] = data.oMi[i].act(model.inertias[i]);
+    for (pin::JointIndex i = 1; i < static_cast<pin::JointIndex>(model.njoints); ++i) {
+      const pin::Inertia oI = data.oMi[i].act(model.inertias[i]);
+      Body& b = bodies[i];
+      b.m = oI.mass();
+      b.c = oI.lever();
+      b.I = oI.inertia().matrix();
+      b.sv = data.J.col(col[i]).head<3>();
+      b.sw = data.J.col(col[i]).tail<3>();
+    }
     place(hand_fid, out.hand);
     if (with_payload) {
       place(payload_fid, out.payload);
@@ -89,44 +112,54 @@ struct RigidBody::Impl {
   }
 
   //! Velocity terms at v for the configuration of the last configure(): h + g by the recursive
-  //! Newton-Euler algorithm at theta_ddot = 0 in the world frame (Featherstone, Rigid Body
-  //! Dynamics Algorithms, Sec. 5.3, with every quantity at the world origin), S_i = data.J's
-  //! column of joint i:
-  //!   ov_i = ov_parent + S_i v_i,   oa_i = oa_parent + ov_i x S_i v_i   (oa without gravity)
-  //!   of_i = oI_i (oa_i - g_w) + ov_i x* (oI_i ov_i),   nle_i = S_i . sum_{j in subtree(i)} of_j
+  //! Newton-Euler algorithm at theta_ddot = 0 (Featherstone, Rigid Body Dynamics Algorithms,
+  //! Sec. 5.3) in the world frame, every motion at the world origin, each body's forces from its
+  //! centre of mass c, mass m, inertia I_c (joint i's motion subspace (s_v, s_w), qd = v_i):
+  //!   w_i = w_p + s_w qd,  vo_i = vo_p + s_v qd,
+  //!   dw_i = dw_p + w_p x s_w qd,  ao_i = ao_p + vo_p x s_w qd + w_p x s_v qd
+  //!   a_c = ao_i + dw_i x c + w_i x (vo_i + w_i x c)     (the centre of mass, classical)
+  //!   F_i = m (a_c - g_w),  N_i = I_c dw_i + w_i x I_c w_i + c x F_i   (about the origin)
+  //!   nle_i = s_v . sum_{subtree} F + s_w . sum_{subtree} N
   //! (Pinocchio's nonLinearEffects does the same in the joint frames, with the joint models'
   //! calc again: tests/test_native_rigid_body.py holds the two equal). The point drifts follow
-  //! from ov, oa of the point's joint.
+  //! from the joints' w, vo, dw, ao.
   void velocity(const Vec& v, bool with_payload, BodyTerms& out) {
     const int nj = static_cast<int>(model.njoints);
-    data.ov[0].setZero();
-    data.oa[0].setZero();
+    const Vec3 g = model.gravity.linear();
     for (int i = 1; i < nj; ++i) {
-      const pin::JointIndex parent = model.parents[static_cast<std::size_t>(i)];
-      const pin::Motion vs(data.J.col(col[i]) * v[col[i]]);   // S_i v_i
-      data.ov[i] = data.ov[parent] + vs;
-      data.oa[i] = data.oa[parent] + data.ov[parent].cross(vs);  // ov_i x vs = ov_parent x vs
-      const pin::Inertia& I = data.oinertias[i];
-      data.of[i] = I * (data.oa[i] - model.gravity) + I.vxiv(data.ov[i]);
+      const Body& b = bodies[static_cast<std::size_t>(i)];
+      const int p = b.parent;
+      const double qd = v[b.col];
+      const Vec3 ws = b.sw * qd, vs = b.sv * qd;
+      w[i] = w[p] + ws;
+      vo[i] = vo[p] + vs;
+      dw[i] = dw[p] + w[p].cross(ws);
+      ao[i] = ao[p] + vo[p].cross(ws) + w[p].cross(vs);
+      const Vec3 vc = vo[i] + w[i].cross(b.c);
+      const Vec3 ac = ao[i] + dw[i].cross(b.c) + w[i].cross(vc);
+      F[i] = b.m * (ac - g);
+      N[i] = b.I * dw[i] + w[i].cross(b.I * w[i]) + b.c.cross(F[i]);
     }
     out.nle0.resize(model.nv);
     for (int i = nj - 1; i >= 1; --i) {
-      out.nle0[col[i]] = data.J.col(col[i]).dot(data.of[i].toVector());
-      const pin::JointIndex parent = model.parents[static_cast<std::size_t>(i)];
-      if (parent > 0) data.of[parent] += data.of[i];
+      const Body& b = bodies[static_cast<std::size_t>(i)];
+      out.nle0[b.col] = b.sv.dot(F[i]) + b.sw.dot(N[i]);
+      if (b.parent > 0) {
+        F[b.parent] += F[i];
+        N[b.parent] += N[i];
+      }
     }
     if (with_payload) drift(payload_fid, out.payload);
     for (std::size_t k = 0; k < brace_fids.size(); ++k) drift(brace_fids[k], out.brace[k]);
     last_v = v;
   }
 
-  //! The classical acceleration at theta_ddot = 0 of the point r of a frame: the spatial
-  //! acceleration of its body at r plus omega x (velocity of r).
+  //! The classical acceleration at theta_ddot = 0 of the point r of a frame: the acceleration of
+  //! its body's point r plus w x (velocity of r).
   void drift(int fid, PointTerms& pt) const {
     const pin::JointIndex i = model.frames[static_cast<std::size_t>(fid)].parentJoint;
-    const Vec3 w = data.ov[i].angular();
-    const Vec3 vr = data.ov[i].linear() + w.cross(pt.r);
-    pt.a0 = data.oa[i].linear() + data.oa[i].angular().cross(pt.r) + w.cross(vr);
+    const Vec3 vr = vo[i] + w[i].cross(pt.r);
+    pt.a0 = ao[i] + dw[i].cross(pt.r) + w[i].cross(vr);
   }
 };
 
@@ -157,6 +190,13 @@ RigidBody::RigidBody(const std::string& model_text, int hand_fid, int payload_fi
                                   "joints (one degree of freedom each)");
     s.col[i] = s.model.joints[i].idx_v();
   }
+  const std::size_t nj = static_cast<std::size_t>(s.model.njoints);
+  s.bodies.assign(nj, Impl::Body());
+  for (pin::JointIndex i = 1; i < nj; ++i) {
+    s.bodies[i].col = s.col[i];
+    s.bodies[i].parent = static_cast<int>(s.model.parents[i]);
+  }
+  for (auto* vec : {&s.w, &s.vo, &s.dw, &s.ao, &s.F, &s.N}) vec->assign(nj, Vec3::Zero());
   s.data = pin::Data(s.model);
   s.data_ref = pin::Data(s.model);
   s.hand_fid = hand_fid;
