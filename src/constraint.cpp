@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 
+#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
@@ -42,7 +43,7 @@ void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dthet
 }
 
 void force_relation(const Problem& pb, const BraceKinematics& kin, const std::vector<int>& set,
-                    const Eigen::LLT<Mat>& llt, const void* factor, long stamp, const Vec& bias,
+                    const Mat& Minv, const void* factor, long stamp, const Vec& bias,
                     ForceRelation& out) {
   const int s = static_cast<int>(set.size()), n = pb.n;
   if (out.factor != factor || out.stamp != stamp || out.set != set) {
@@ -50,8 +51,8 @@ void force_relation(const Problem& pb, const BraceKinematics& kin, const std::ve
     out.set = set;
     out.Cq.resize(s, n);
     for (int j = 0; j < s; ++j) out.Cq.row(j) = kin.Cq.row(set[j]);
-    out.BT = out.Cq.transpose();
-    llt.solveInPlace(out.BT);
+    out.BT.resize(n, s);
+    out.BT.noalias() = Minv * out.Cq.transpose();
     out.Mc.resize(s, s);
     out.Mc.noalias() = out.Cq * out.BT;
     out.BBt.resize(s, s);
@@ -117,7 +118,7 @@ void painleve_margin(const Problem& pb, const ForceRelation& rel, double& a_min,
 }
 
 Vec plastic_impact(const Mat& M, const Mat& Cq, const Vec& dtheta) {
-  const Eigen::LLT<Mat> llt(M);
+  const Eigen::LLT<Mat> llt(M);  // once per impact
   const Mat BT = llt.solve(Cq.transpose());                 // M^-1 Cq^T
   const Mat Mc = Cq * BT;
   const Vec approach = (Cq * dtheta).cwiseMin(0.0);

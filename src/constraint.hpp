@@ -4,7 +4,6 @@
 
 #include <vector>
 
-#include <Eigen/Cholesky>
 #include <Eigen/LU>
 
 #include "problem.hpp"
@@ -52,10 +51,10 @@ struct ForceRelation {
   Vec drift_total;
 };
 
-//! ``llt``: the factor of M; ``factor`` and ``stamp`` identify it (LoadedModel's address and
-//! stamp), so that the configuration part is computed only when M or the set changed.
+//! ``Minv``: M^-1; ``factor`` and ``stamp`` identify it (LoadedModel's address and stamp), so
+//! that the configuration part is computed only when M or the set changed.
 void force_relation(const Problem& pb, const BraceKinematics& kin, const std::vector<int>& set,
-                    const Eigen::LLT<Mat>& llt, const void* factor, long stamp, const Vec& bias,
+                    const Mat& Minv, const void* factor, long stamp, const Vec& bias,
                     ForceRelation& out);
 
 //! f_n [N] = A^-1 (a - B tau) (Eq. 1).

@@ -1,6 +1,41 @@
 #include "dynamics.hpp"
 
+#include <cmath>
+
 namespace bracing {
+
+bool spd_inverse(const Mat& M, Mat& Minv, Mat& L) {
+  const int n = static_cast<int>(M.rows());
+  L = M;  // L (lower) = chol(M), column by column
+  for (int j = 0; j < n; ++j) {
+    double d = L(j, j);
+    for (int k = 0; k < j; ++k) d -= L(j, k) * L(j, k);
+    if (!(d > 0.0) || !std::isfinite(d)) return false;
+    d = std::sqrt(d);
+    L(j, j) = d;
+    for (int i = j + 1; i < n; ++i) {
+      double s = L(i, j);
+      for (int k = 0; k < j; ++k) s -= L(i, k) * L(j, k);
+      L(i, j) = s / d;
+    }
+  }
+  for (int j = 0; j < n; ++j) {  // L <- L^-1 (lower), column by column
+    L(j, j) = 1.0 / L(j, j);
+    for (int i = j + 1; i < n; ++i) {
+      double s = 0.0;
+      for (int k = j; k < i; ++k) s -= L(i, k) * L(k, j);
+      L(i, j) = s / L(i, i);
+    }
+  }
+  Minv.resize(n, n);  // M^-1 = L^-T L^-1, symmetric
+  for (int j = 0; j < n; ++j)
+    for (int i = j; i < n; ++i) {
+      double s = 0.0;
+      for (int k = i; k < n; ++k) s += L(k, i) * L(k, j);
+      Minv(i, j) = Minv(j, i) = s;
+    }
+  return true;
+}
 
 bool LoadedModel::build(const BodyTerms& body, const Vec3& g_w, double mass, const Vec& D,
                         const Vec& dtheta, bool same_configuration) {
@@ -13,8 +48,7 @@ bool LoadedModel::build(const BodyTerms& body, const Vec3& g_w, double mass, con
   ++stamp;
   M = body.M0;
   if (mass != 0.0) M.noalias() += mass * (Jp.transpose() * Jp);
-  llt.compute(M);
-  valid = llt.info() == Eigen::Success;
+  valid = spd_inverse(M, Minv, L_);
   return valid;
 }
 
@@ -28,7 +62,7 @@ void plant_acceleration(const LoadedModel& plant, const ForceRelation* rel, cons
                         const Vec& fn, Vec& ddtheta, Vec& g) {
   g = tau_m - plant.bias;
   if (rel != nullptr && rel->size() > 0) g.noalias() += rel->WT * fn;
-  ddtheta = plant.llt.solve(g);
+  ddtheta.noalias() = plant.Minv * g;
 }
 
 }  // namespace bracing

@@ -4,7 +4,6 @@
 //   di/dt = (v - R i - K_m theta_dot) / L                                              (Eq. 21)
 #pragma once
 
-#include <Eigen/Cholesky>
 
 #include "constraint.hpp"
 #include "problem.hpp"
@@ -12,22 +11,32 @@
 
 namespace bracing {
 
-//! M, nle, bias = nle + D theta_dot and the Cholesky factor of M for one payload m [kg].
+//! M^-1 of a symmetric positive definite M (n, n) by its Cholesky factor M = L L^T: L^-1 by
+//! forward substitution, then M^-1 = L^-T L^-1. Plain loops: for the few joints of an arm this
+//! costs half of Eigen's dynamic-size LLT and its triangular solves, and every later use of M^-1
+//! (B^T = M^-1 Cq^T, theta_ddot, the Jacobian's current columns) is a product. Returns false when
+//! M is not positive definite. ``L`` is scratch.
+bool spd_inverse(const Mat& M, Mat& Minv, Mat& L);
+
+//! M, nle, bias = nle + D theta_dot and M^-1 for one payload m [kg].
 struct LoadedModel {
   double m = 0.0;
   Mat M;                 //!< (n, n) [kg m^2]
+  Mat Minv;              //!< (n, n) M^-1 [1/(kg m^2)]
   Vec nle;               //!< (n,) h + g [N m]
   Vec bias;              //!< (n,) nle + D theta_dot [N m]
-  Eigen::LLT<Mat> llt;   //!< of M
 
-  bool valid = false;    //!< M and llt hold the payload m of the configuration of ``body``
-  long stamp = 0;        //!< counts the factorisations (a ForceRelation keeps its own part while
-                         //!< the stamp is the one it was computed with)
+  bool valid = false;    //!< M and Minv hold the payload m of the configuration of ``body``
+  long stamp = 0;        //!< counts the inversions (a ForceRelation keeps its own part while the
+                         //!< stamp is the one it was computed with)
 
   //! Returns false when M is not positive definite. ``same_configuration``: body's q is the one
   //! of the last build, so M and its factor stay when m does too.
   bool build(const BodyTerms& body, const Vec3& g_w, double m, const Vec& D, const Vec& dtheta,
              bool same_configuration = false);
+
+ private:
+  Mat L_;
 };
 
 //! g(m) [N m] of the payload-m arm (needs body.g0).

@@ -135,7 +135,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   // the plant's force relation (contact set)
   const bool in_contact = !contact.empty();
   if (in_contact)
-    force_relation(pb, kin_, contact, plant_.llt, &plant_, plant_.stamp, plant_.bias, rel_plant_);
+    force_relation(pb, kin_, contact, plant_.Minv, &plant_, plant_.stamp, plant_.bias, rel_plant_);
 
   // the controller (control set, its own payload)
   Vec3 rd, drd;
@@ -144,7 +144,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   if (!free_law) {
     const ForceRelation* rel = &rel_plant_;
     if (own_ctrl || control != contact) {
-      force_relation(pb, kin_, control, ctrl.llt, &ctrl, ctrl.stamp, ctrl.bias, rel_ctrl_);
+      force_relation(pb, kin_, control, ctrl.Minv, &ctrl, ctrl.stamp, ctrl.bias, rel_ctrl_);
       rel = &rel_ctrl_;
     }
     Vec& p_vec = scratch_;
@@ -239,8 +239,7 @@ void System::current_columns(const Vec& y, Mat& out) {
       dfn = -rel_plant_.A_lu.solve(Mat(dfn));
     G.noalias() += rel_plant_.WT * dfn;
   }
-  out.middleRows(n, n) = G;
-  plant_.llt.solveInPlace(out.middleRows(n, n));                             // Eq. 20
+  out.middleRows(n, n).noalias() = plant_.Minv * G;                          // Eq. 20
   for (int k = 0; k < n; ++k)
     out(2 * n + k, k) = (dv_di_[k] - pb.R[k]) / pb.L[k];                     // Eq. 21
   if (pb.estimator) out.middleRows(i_phat, n) = G;
