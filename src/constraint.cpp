@@ -11,7 +11,8 @@
 namespace bracing {
 
 void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dtheta,
-                      BraceKinematics& kin, bool same_configuration) {
+                      const std::vector<char>& which, BraceKinematics& kin,
+                      bool same_configuration) {
   const int p = pb.p, n = pb.n;
   if (!same_configuration || kin.Cq.rows() != p) {
     kin.C.resize(p);
@@ -20,7 +21,7 @@ void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dthet
       const PointTerms& pt = body.brace[k];
       const Vec3& nk = pb.normals[k];
       kin.C[k] = nk.dot(pt.r) - pb.offsets[k];                          // Eq. 2
-      kin.Cq.row(k).noalias() = nk.transpose() * pt.J;                   // Eq. 12
+      if (which[k]) kin.Cq.row(k).noalias() = nk.transpose() * pt.J;    // Eq. 12
     }
   }
   kin.rdot.resize(p);
@@ -30,6 +31,7 @@ void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dthet
   kin.JtT.resize(n, p);
   const double w2 = pb.slip_width * pb.slip_width;
   for (int k = 0; k < p; ++k) {
+    if (!which[k]) continue;
     const PointTerms& pt = body.brace[k];
     const Vec3& nk = pb.normals[k];
     kin.rdot[k].noalias() = pt.J * dtheta;

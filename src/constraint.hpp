@@ -11,7 +11,7 @@
 
 namespace bracing {
 
-//! Eq. 2-12 for the p brace points.
+//! Eq. 2-12 for the p brace points (C for all, the rest valid for the points computed).
 struct BraceKinematics {
   std::vector<Vec3> rdot;  //!< r_dot_k = J_k theta_dot [m/s]
   std::vector<Vec3> s;     //!< regularised sliding direction s_k of Eq. 6 [-]
@@ -22,10 +22,12 @@ struct BraceKinematics {
   Mat JtT;                 //!< (n, p) columns J_k^T s_k (Eq. 6, 8)
 };
 
-//! Fills ``kin`` for every brace point from ``body``; ``same_configuration``: C and Cq are those
-//! of the last call (body's q did not change), only the velocity terms are computed again.
+//! Fills ``kin`` from ``body``: C for every brace point, the rest for the points with
+//! ``which[k]`` (their J and a0 are in ``body``); ``same_configuration``: C and Cq are those of
+//! the last call (body's q did not change), only the velocity terms are computed again.
 void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dtheta,
-                      BraceKinematics& kin, bool same_configuration = false);
+                      const std::vector<char>& which, BraceKinematics& kin,
+                      bool same_configuration = false);
 
 //! Eq. 15-19 over a set of brace points, with the Baumgarte drift of problem.py. The
 //! configuration part (Cq, B^T, M_c and B B^T) depends on q and the mass matrix only; it is kept

@@ -5,7 +5,7 @@
 #include <stdexcept>
 
 #include <pinocchio/multibody.hpp>
-#include <pinocchio/algorithm/crba.hpp>
+#include <pinocchio/algorithm/jacobian.hpp>
 #include <pinocchio/algorithm/kinematics.hpp>
 #include <pinocchio/algorithm/rnea.hpp>
 
@@ -39,7 +39,7 @@ struct RigidBody::Impl {
 
   //! Body i at the current configuration, world frame: mass, centre of mass, rotational inertia
   //! about the centre of mass, and joint i's motion subspace (linear part at the world origin,
-  //! angular part) from crba's data.J.
+  //! angular part: Pinocchio's world joint Jacobian column).
   struct Body {
     double m = 0.0;
     Vec3 c = Vec3::Zero(), sv = Vec3::Zero(), sw = Vec3::Zero();
@@ -52,14 +52,21 @@ struct RigidBody::Impl {
   // velocity w, linear velocity vo, angular acceleration dw, linear acceleration ao (theta_ddot = 0,
   // no gravity); the force F and moment N about the origin each body's subtree exerts
   std::vector<Vec3> w, vo, dw, ao, F, N;
+  // the composite body of each joint's subtree about the world origin: mass, first moment
+  // h = sum m c, inertia I_O = sum (I_c + m (|c|^2 1 - c c^T))
+  std::vector<double> cm;
+  std::vector<Vec3> ch;
+  std::vector<Mat3> cI;
 
   // what the BodyTerms of the last compute() hold: its address, q, v and the parts computed
   const BodyTerms* last_out = nullptr;
   Vec last_q, last_v;
   bool have_g = false, have_payload = false, have_coriolis = false;
+  std::vector<char> have_brace;  // the brace points whose J (and drift) the terms hold
+  std::vector<char> all_braces;
 
-  //! Position and linear LWA Jacobian of a frame (after crba: data.oMi and the world joint
-  //! Jacobians data.J are current): the velocity of the point r from joint j's world column
+  //! Position and linear LWA Jacobian of a frame (data.oMi and the world joint Jacobians data.J
+  //! of computeJointJacobians are current): the velocity of the point r from joint j's world column
   //! (v_j at the world origin, omega_j) is v_j + omega_j x r, for the joints that support it.
   void place(int fid, PointTerms& out) {
     const pin::Frame& frame = model.frames[static_cast<std::size_t>(fid)];
@@ -73,22 +80,57 @@ struct RigidBody::Impl {
     }
   }
 
-  //! Configuration terms at q: M + J_m (crba, WORLD convention: it leaves the placements oMi,
-  //! the world joint Jacobians data.J and the composite inertias data.oYcrb), the body inertias in
-  //! the world frame, the frame positions and Jacobians, and g when asked.
-  void configure(const Vec& q, bool with_gravity, bool with_payload, BodyTerms& out) {
-    pin::crba(model, data, q, pin::Convention::WORLD);
-    out.M0 = data.M;
-    out.M0.triangularView<Eigen::StrictlyLower>() = out.M0.transpose();
-    for (pin::JointIndex i = 1; i < static_cast<pin::JointIndex>(model.njoints); ++i) {
-      const pin::Inertia oI = data.oMi[i].act(model.inertias[i]);
-      Body& b = bodies[i];
-      b.m = oI.mass();
-      b.c = oI.lever();
-      b.I = oI.inertia().matrix();
-      b.sv = data.J.col(col[i]).head<3>();
-      b.sw = data.J.col(col[i]).tail<3>();
+  //! Position of a frame.
+  Vec3 position(const pin::Data& d, int fid) const {
+    const pin::Frame& frame = model.frames[static_cast<std::size_t>(fid)];
+    const pin::SE3& oMi = d.oMi[frame.parentJoint];
+    return oMi.rotation() * frame.placement.translation() + oMi.translation();
+  }
+
+  //! Configuration terms at q. Pinocchio's computeJointJacobians gives the placements oMi and
+  //! the world joint Jacobians (the motion subspaces S_j); from the link inertias in the world
+  //! frame the composite rigid-body algorithm (Featherstone, Sec. 6.2) in the world frame:
+  //!   Y_j = the composite of the subtree of joint j (mass m, first moment h, inertia I_O),
+  //!   F_j = Y_j S_j = (m s_v + s_w x h, h x s_v + I_O s_w)   (its momentum moving with S_j)
+  //!   M_ij = S_i . F_j for the joints i that support j, plus the armature J_m on the diagonal
+  //! (Pinocchio's crba does the same with spatial operators at twice the cost here;
+  //! tests/test_native_rigid_body.py holds the two equal), g_j = -S_j . (m g_w, h x g_w), the
+  //! frame positions and Jacobians. ``braces``: the brace points that need J.
+  void configure(const Vec& q, bool with_gravity, bool with_payload,
+                 const std::vector<char>& braces, BodyTerms& out) {
+    pin::computeJointJacobians(model, data, q);
+    const int nj = static_cast<int>(model.njoints);
+    for (int i = 1; i < nj; ++i) {
+      const pin::SE3& oMi = data.oMi[static_cast<std::size_t>(i)];
+      const pin::Inertia& I = model.inertias[static_cast<std::size_t>(i)];
+      Body& b = bodies[static_cast<std::size_t>(i)];
+      b.m = I.mass();
+      b.c = oMi.rotation() * I.lever() + oMi.translation();
+      b.I.noalias() = oMi.rotation() * I.inertia().matrix() * oMi.rotation().transpose();
+      b.sv = data.J.col(b.col).head<3>();
+      b.sw = data.J.col(b.col).tail<3>();
+      cm[i] = b.m;
+      ch[i] = b.m * b.c;
+      cI[i] = b.I + b.m * (b.c.squaredNorm() * Mat3::Identity() - b.c * b.c.transpose());
     }
+    for (int i = nj - 1; i >= 1; --i) {
+      const int p = bodies[static_cast<std::size_t>(i)].parent;
+      if (p == 0) continue;
+      cm[p] += cm[i];
+      ch[p] += ch[i];
+      cI[p] += cI[i];
+    }
+    out.M0.resize(model.nv, model.nv);
+    for (int j = 1; j < nj; ++j) {
+      const Body& bj = bodies[static_cast<std::size_t>(j)];
+      const Vec3 f = cm[j] * bj.sv + bj.sw.cross(ch[j]);
+      const Vec3 n = ch[j].cross(bj.sv) + cI[j] * bj.sw;
+      for (int i = j; i > 0; i = bodies[static_cast<std::size_t>(i)].parent) {
+        const Body& bi = bodies[static_cast<std::size_t>(i)];
+        out.M0(bi.col, bj.col) = out.M0(bj.col, bi.col) = bi.sv.dot(f) + bi.sw.dot(n);
+      }
+    }
+    out.M0.diagonal() += model.armature;
     place(hand_fid, out.hand);
     if (with_payload) {
       place(payload_fid, out.payload);
@@ -97,18 +139,24 @@ struct RigidBody::Impl {
       out.payload.a0.setZero();
     }
     out.brace.resize(brace_fids.size());
-    for (std::size_t k = 0; k < brace_fids.size(); ++k) place(brace_fids[k], out.brace[k]);
+    for (std::size_t k = 0; k < brace_fids.size(); ++k) {
+      if (braces[k])
+        place(brace_fids[k], out.brace[k]);
+      else
+        out.brace[k].r = position(data, brace_fids[k]);
+    }
     if (with_gravity) {
-      // g_k = S_k . (Y_i (-g_w)) with Y_i the composite inertia of the subtree of joint i (world
-      // frame, crba's data.oYcrb): the static torque of everything the joint carries
+      const Vec3 g = model.gravity.linear();
       out.g0.resize(model.nv);
-      const pin::Motion minus_g = -model.gravity;
-      for (pin::JointIndex i = 1; i < static_cast<pin::JointIndex>(model.njoints); ++i)
-        out.g0[col[i]] = data.J.col(col[i]).dot((data.oYcrb[i] * minus_g).toVector());
+      for (int j = 1; j < nj; ++j) {
+        const Body& b = bodies[static_cast<std::size_t>(j)];
+        out.g0[b.col] = -(b.sv.dot(cm[j] * g) + b.sw.dot(ch[j].cross(g)));
+      }
     }
     last_q = q;
     have_g = with_gravity;
     have_payload = with_payload;
+    have_brace = braces;
   }
 
   //! Velocity terms at v for the configuration of the last configure(): h + g by the recursive
@@ -150,7 +198,8 @@ struct RigidBody::Impl {
       }
     }
     if (with_payload) drift(payload_fid, out.payload);
-    for (std::size_t k = 0; k < brace_fids.size(); ++k) drift(brace_fids[k], out.brace[k]);
+    for (std::size_t k = 0; k < brace_fids.size(); ++k)
+      if (have_brace[k]) drift(brace_fids[k], out.brace[k]);
     last_v = v;
   }
 
@@ -196,12 +245,15 @@ RigidBody::RigidBody(const std::string& model_text, int hand_fid, int payload_fi
     s.bodies[i].col = s.col[i];
     s.bodies[i].parent = static_cast<int>(s.model.parents[i]);
   }
-  for (auto* vec : {&s.w, &s.vo, &s.dw, &s.ao, &s.F, &s.N}) vec->assign(nj, Vec3::Zero());
+  for (auto* vec : {&s.w, &s.vo, &s.dw, &s.ao, &s.F, &s.N, &s.ch}) vec->assign(nj, Vec3::Zero());
+  s.cm.assign(nj, 0.0);
+  s.cI.assign(nj, Mat3::Zero());
   s.data = pin::Data(s.model);
   s.data_ref = pin::Data(s.model);
   s.hand_fid = hand_fid;
   s.payload_fid = payload_fid;
   s.brace_fids = brace_fids;
+  s.all_braces.assign(brace_fids.size(), 1);
 }
 
 RigidBody::~RigidBody() = default;
@@ -211,16 +263,20 @@ int RigidBody::nv() const { return impl_->model.nv; }
 Vec3 RigidBody::gravity() const { return impl_->model.gravity.linear(); }
 
 void RigidBody::compute(const Vec& q, const Vec& v, bool with_gravity, bool with_coriolis,
-                        BodyTerms& out, bool with_payload) {
+                        BodyTerms& out, bool with_payload, const std::vector<char>* braces) {
   Impl& s = *impl_;
+  const std::vector<char>& need = braces != nullptr ? *braces : s.all_braces;
+  bool have_braces = s.have_brace.size() == need.size();
+  for (std::size_t k = 0; have_braces && k < need.size(); ++k)
+    have_braces = !need[k] || s.have_brace[k];
   const bool same_q = s.last_out == &out && q == s.last_q && (!with_gravity || s.have_g) &&
-                      (!with_payload || s.have_payload);
+                      (!with_payload || s.have_payload) && have_braces;
   const bool same_v = same_q && v == s.last_v && (!with_coriolis || s.have_coriolis);
   out.same_q = same_q;
   out.same_v = same_v;
   if (same_v) return;
   s.last_out = &out;
-  if (!same_q) s.configure(q, with_gravity, with_payload, out);
+  if (!same_q) s.configure(q, with_gravity, with_payload, need, out);
   s.velocity(v, with_payload, out);
   s.have_coriolis = with_coriolis;
   if (with_coriolis)
@@ -231,14 +287,9 @@ void RigidBody::compute(const Vec& q, const Vec& v, bool with_gravity, bool with
 void RigidBody::positions(const Vec& q, Vec3& hand, std::vector<Vec3>& brace) {
   Impl& s = *impl_;
   pin::forwardKinematics(s.model, s.data_ref, q);
-  auto at = [&s](int fid) {
-    const pin::Frame& frame = s.model.frames[static_cast<std::size_t>(fid)];
-    const pin::SE3& oMi = s.data_ref.oMi[frame.parentJoint];
-    return Vec3(oMi.rotation() * frame.placement.translation() + oMi.translation());
-  };
-  hand = at(s.hand_fid);
+  hand = s.position(s.data_ref, s.hand_fid);
   brace.resize(s.brace_fids.size());
-  for (std::size_t k = 0; k < brace.size(); ++k) brace[k] = at(s.brace_fids[k]);
+  for (std::size_t k = 0; k < brace.size(); ++k) brace[k] = s.position(s.data_ref, s.brace_fids[k]);
 }
 
 }  // namespace bracing

@@ -4,11 +4,14 @@
 // stands for Pinocchio; its two translation units (rigid_body.cpp, model_io.cpp) are the only ones
 // that include Pinocchio's headers.
 //
+// Pinocchio supplies the model, the kinematics (placements, the joints' motion subspaces in the
+// world frame: computeJointJacobians) and the link inertias; M + J_m, h + g and g come from the
+// composite rigid-body and recursive Newton-Euler algorithms in the world frame on 3-vectors
+// (rigid_body.cpp: at these sizes a third of the cost of Pinocchio's generic crba and
+// nonLinearEffects; tests/test_native_rigid_body.py holds them equal to Pinocchio's).
 // Two levels, so that the finite-difference probes of the Jacobian pay only for what they change:
-// the configuration terms (Pinocchio's crba in the WORLD convention: M + J_m, the placements, the
-// world joint Jacobians; the frame positions and Jacobians; g) and the velocity terms (h + g and
-// the classical drifts, from one world-frame Newton-Euler pass over crba's placements, see
-// rigid_body.cpp).
+// the configuration terms (M + J_m, the frame positions and Jacobians, g) and the velocity terms
+// (h + g and the classical drifts).
 #pragma once
 
 #include <memory>
@@ -33,7 +36,7 @@ struct BodyTerms {
   Vec g0;                          //!< (n,) g [N m] (only when asked)
   Vec coriolis_T_v;                //!< (n,) C_0^T theta_dot [N m] (only when asked)
   PointTerms hand, payload;        //!< the hand has no drift (Eq. 24 uses r_h and J_h only)
-  std::vector<PointTerms> brace;   //!< (p,)
+  std::vector<PointTerms> brace;   //!< (p,): r of every point, J and a0 of the points asked
   //! the last compute() kept the configuration terms (its q was the one of the call before)
   bool same_q = false;
   //! ... and the velocity terms too (the same q and theta_dot)
@@ -58,8 +61,10 @@ class RigidBody {
   //! ``out`` (with the same requests) the configuration terms are kept, at the same q and v
   //! everything is (out.same_q, out.same_v say which). ``with_payload``: the payload point's
   //! Jacobian and drift (not needed while the payload is 0 kg and nothing estimates it).
+  //! ``braces`` (p,): the brace points that need J and the drift (null: all).
   void compute(const Vec& q, const Vec& v, bool with_gravity, bool with_coriolis,
-               BodyTerms& out, bool with_payload = true);
+               BodyTerms& out, bool with_payload = true,
+               const std::vector<char>* braces = nullptr);
 
   //! The positions [m] of the hand and the brace points at q alone (forward kinematics into a
   //! Data of its own: the terms of compute() stay valid).

@@ -39,6 +39,7 @@ System::System(const Problem& problem)
   nquad = n + 4;
   ny = nd + nquad;
   g_w = body.gravity();
+  which_.assign(p, 0);
   b_.assign(p, Vec3::Zero());
   bdot_.assign(p, Vec3::Zero());
   q_ = Vec::Zero(body.nq());
@@ -104,9 +105,12 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   q_into(y.head(n), q_);
   const bool free_law = control.empty();
   const bool need_g = pb.estimator || (free_law && pb.free_gravity_compensation);
+  // the brace points of the control set (it holds the contact set) need J and the drift
+  std::fill(which_.begin(), which_.end(), 0);
+  for (const int k : control) which_[k] = 1;
   // at the q of the last evaluation (the Jacobian's theta_dot and t probes) the configuration
-  // terms are kept: M and its factor, the brace rows Cq, B^T, M_c (see rigid_body.hpp)
-  body.compute(q_, dtheta, need_g, pb.estimator, bt_, needs_payload_);
+  // terms are kept: M and M^-1, the brace rows Cq, B^T, M_c (see rigid_body.hpp)
+  body.compute(q_, dtheta, need_g, pb.estimator, bt_, needs_payload_, &which_);
   const bool same_q = bt_.same_q;
 
   const double m_plant = pb.payload_in(interval, t);
@@ -118,7 +122,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   if (own_ctrl && !ctrl_.build(bt_, g_w, m_hat, pb.D, dtheta, same_q && ctrl_.valid) && checks)
     throw Stop("diverged", "diverged: the controller's mass matrix is not positive definite", t);
   const LoadedModel& ctrl = own_ctrl ? ctrl_ : plant_;
-  brace_kinematics(pb, bt_, dtheta, kin_, same_q);
+  brace_kinematics(pb, bt_, dtheta, which_, kin_, same_q);
 
   // brace targets b_k and their rates
   for (int k = 0; k < p; ++k) {
@@ -296,10 +300,12 @@ void System::sample_aux(double t, const Vec& y, const Vec& z, Aux& aux) {
 
 Vec System::impact(double t, const Vec& y, const std::vector<int>& set) {
   const Vec dtheta = y.segment(n, n);
-  body.compute(q_of(y.head(n)), dtheta, false, false, bt_);
+  std::fill(which_.begin(), which_.end(), 0);
+  for (const int k : set) which_[k] = 1;
+  body.compute(q_of(y.head(n)), dtheta, false, false, bt_, true, &which_);
   if (!plant_.build(bt_, g_w, pb.payload_in(interval, t), pb.D, dtheta))
     throw Stop("diverged", "diverged: the mass matrix is not positive definite", t);
-  brace_kinematics(pb, bt_, dtheta, kin_);
+  brace_kinematics(pb, bt_, dtheta, which_, kin_);
   Mat Cq(set.size(), n);
   for (std::size_t j = 0; j < set.size(); ++j) Cq.row(static_cast<Eigen::Index>(j)) = kin_.Cq.row(set[j]);
   Vec out = y;

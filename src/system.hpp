@@ -83,6 +83,7 @@ class System {
   BodyTerms bt_;
   BraceKinematics kin_;
   LoadedModel plant_, ctrl_;
+  std::vector<char> which_;  //!< (p,) the brace points of the control set
   ForceRelation rel_plant_, rel_ctrl_;
   std::vector<Vec3> b_, bdot_;
   Vec q_, fn_, tau_m_, ddtheta_, dtheta_, cur_, tau_, v_, dv_di_, tau_c_, scratch_;
