@@ -86,6 +86,7 @@ struct IntegratorSettings {
   double rtol = 1e-6, atol = 1e-8;
   double max_step = 0.02;       //!< [s]
   double min_step = kMinStepS;  //!< [s] below it: StepCollapse
+  long max_steps = 0;           //!< more accepted + rejected steps (Counters): StepCollapse; 0: none
   int jacobian_age = 4;         //!< accepted steps a Jacobian serves at most
   std::string method = "rodas4";
   bool control_quadratures = true;  //!< the explicit components enter the error norm
@@ -93,8 +94,10 @@ struct IntegratorSettings {
   //! Jacobian; the dense outputs of the closed loop take their derivatives from it)
   bool eager_jacobian = false;
   //! the samples take v and f_n from their cubic Hermite between the output points of a step's
-  //! ends (else: one evaluation per sample at the interpolated state)
-  bool interpolate_outputs = true;
+  //! ends (7 % faster; v and f_n then differ from the law at the sampled state by the
+  //! interpolation error, 1e-8 of their scale) instead of one evaluation per sample at the
+  //! interpolated state (the default: the recorded outputs are those of the recorded states)
+  bool interpolate_outputs = false;
 };
 
 struct Counters {
@@ -128,6 +131,7 @@ class Rosenbrock {
 
  private:
   void new_jacobian();  //!< J and f_t at the current point (t_, y_)
+  void check_budget() const;  //!< throws StepCollapse past max_steps
   OdeSystem& sys_;
   IntegratorSettings set_;
   Counters& cnt_;

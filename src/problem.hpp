@@ -4,6 +4,7 @@
 
 #include <Eigen/Core>
 
+#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -19,6 +20,11 @@ using Mat3X = Eigen::Matrix<double, 3, Eigen::Dynamic>;
 constexpr double kTouchGapM = 1e-9;
 constexpr double kMinStepS = 1e-10;
 constexpr double kEventTolS = 1e-9;
+//! the most steps (accepted + rejected) per simulated second, at least 1000 in all (problem.py)
+constexpr long kMaxStepsPerS = 20000;
+inline long step_budget(double duration_s) {
+  return std::max(1000L, static_cast<long>(kMaxStepsPerS * duration_s));
+}
 
 struct Problem {
   std::string model_text;             //!< Pinocchio text archive (Model.saveToString)

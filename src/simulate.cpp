@@ -167,6 +167,7 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
     ContactEvents events(ode, settings, res.counters, rec, t_out, y);
     IntegratorSettings main_settings = settings;
     main_settings.eager_jacobian = settings.interpolate_outputs;  // the samples' output points
+    main_settings.max_steps = step_budget(T);  // the work bound of problem.py
     SampleScratch scratch;
     int next = 1;
     double h = first_step(T, settings.max_step);

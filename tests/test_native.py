@@ -418,6 +418,22 @@ def test_painleve_stop() -> None:
     _compare(s, r, upto=len(s.t) - round(1.0 / (s.t[1] - s.t[0])))
 
 
+@pytest.mark.parametrize("stiff", ["numerics.slip_width_mps=1e-12", "motor.Kv=1e12"])
+def test_absurdly_stiff_inputs_end_at_the_work_bound(stiff: str) -> None:
+    """More than problem.step_budget steps (accepted + rejected) end the run as diverged, with
+    the Python engine's message (its steps were unbounded before: 9.4 million in 276 s for the
+    first input)."""
+    from bracing.problem import step_budget
+
+    _, pb = _build("fig4_braced", "duration_s=0.1", stiff)
+    s = native.run(pb)
+    budget = step_budget(0.1)
+    assert s.stop_reason == "diverged"
+    assert s.stop_message.startswith(f"diverged: more than {budget} steps by t = ")
+    assert "(the inputs make the run too stiff) (stopped at t = 0.00 s)" in s.stop_message
+    assert budget < s.steps + s.rejected <= budget + 1
+
+
 # ---------------------------------------------------------------- impact, power balance
 def test_plastic_impact_minimises_the_kinetic_energy_distance() -> None:
     """After the impact the approach speeds are 0 and the velocity is the one closest to the one
@@ -556,8 +572,8 @@ def test_interpolated_outputs_equal_evaluations_at_the_samples(args: tuple[str, 
     side at every sampled state, and v, f_n within 1e-6 of their scale of it (across lift-offs
     and touch-downs too)."""
     _, pb = _build(*args)
-    dense = native.run(pb)
-    exact = native.run(pb, interpolate_outputs=False)
+    dense = native.run(pb, interpolate_outputs=True)
+    exact = native.run(pb)
     assert dense.steps == exact.steps and dense.events == exact.events
     assert dense.evaluations < exact.evaluations
     for name in ("theta", "dtheta", "i", "energy_in", "losses", "hand", "brace", "constraint"):

@@ -90,9 +90,7 @@ def test_the_gravity_compensated_free_law_recomputed_from_the_recorded_states() 
         drd = np.array([0.0, -0.2 * w * np.sin(w * t), 0.2 * w * np.cos(w * t)])
         g = pin.computeGeneralizedGravity(model, data, q)
         tau = J.T @ (300.0 * S @ (rd - r) + 100.0 * S @ (drd - J @ dq)) + g
-        # K_v = R/K_m = 1; the native engine's samples take v from its cubic Hermite between
-        # the steps (1e-8 of v here), not from an evaluation at the sampled state
-        assert np.allclose(res.v[k], 1.0 * tau, atol=1e-6, rtol=1e-6), k
+        assert np.allclose(res.v[k], 1.0 * tau, atol=1e-9, rtol=1e-9), k   # K_v = R/K_m = 1
 
 
 def test_the_fair_free_arm_holds_its_weight() -> None:

@@ -29,8 +29,8 @@ from bracing.problem import Problem, Samples
 #: default, "ros4", "ros34pw2" or "ros34pw3"), ``jacobian_age`` (accepted steps a Jacobian of a
 #: W-method serves), ``rtol``, ``atol`` (override the problem's), ``control_quadratures`` (the
 #: energy integrals enter the error norm, default True), ``interpolate_outputs`` (the samples take
-#: v and f_n from their cubic Hermite between the steps, default True; False: an evaluation at
-#: each sampled state)
+#: v and f_n from their cubic Hermite between the steps: 7 % faster, v and f_n 1e-8 of their scale
+#: from the law at the sampled state; default False: an evaluation at each sampled state)
 OPTIONS = ("method", "jacobian_age", "rtol", "atol", "control_quadratures",
            "interpolate_outputs")
 
