@@ -58,17 +58,16 @@ void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_ve
   tau.noalias() += rel.BT * sc.lam;
 }
 
-void motor_voltage(const Problem& pb, const Vec& tau, const Vec& dtheta, const Vec& cur, Vec& v,
-                   Vec& dv_di) {
+void motor_voltage(const Problem& pb, const Vec& tau, const Eigen::Ref<const Vec>& dtheta,
+                   const Eigen::Ref<const Vec>& cur, Vec& v, Vec& dv_di) {
   v.resize(pb.n);
   dv_di.setZero(pb.n);
   for (int j = 0; j < pb.n; ++j) {
     const double lim = pb.effort_limit[j];
-    const double tj =
-        pb.saturate && !std::isinf(lim) ? std::fmin(std::fmax(tau[j], -lim), lim) : tau[j];
-    double vj = pb.Kv[j] * tj;                                            // Eq. 25
-    if (pb.current_loop) {
-      // a current-controlled drive: back-EMF feedforward and current feedback
+    const double tj = (!pb.saturate || std::isinf(lim)) ? tau[j]
+                                                         : std::fmin(std::fmax(tau[j], -lim), lim);
+    double vj = pb.Kv[j] * tj;
+    if (pb.current_loop) {  // back-EMF fed forward, the current error fed back
       vj += pb.Km[j] * dtheta[j] + pb.current_gain[j] * (tj / pb.Km[j] - cur[j]);
       dv_di[j] = -pb.current_gain[j];
     }

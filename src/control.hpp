@@ -3,8 +3,8 @@
 //     + sum_{k in control} J_k^T [Kp_k (b_k - r_k) + Kd_k (bdot_k - rdot_k)]        (Eq. 24)
 //   braced: tau = B^+ (a - A f_nd) + (I - B^+ B) p, or C_q^T M_c^-1 (a - A f_nd - B p) + p (Eq. 23)
 //   free:   tau = J_h^T [...] (+ g(m))                                              (Eq. 31)
-//   v = K_v clip(tau) (+ K_m theta_dot + K_i (clip(tau) / K_m - i) for a current-controlled drive),
-//   clipped again at the voltage limits when ``saturate``                             (Eq. 25)
+//   v = K_v clip(tau), clipped again at the voltage limits when ``saturate``         (Eq. 25)
+//   current-controlled drive (K_i > 0): v = K_v tau + K_m theta_dot + K_i (tau / K_m - i)
 #pragma once
 
 #include <vector>
@@ -36,10 +36,9 @@ struct ControlScratch {
 void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_vec, Vec& tau,
                     ControlScratch& scratch);
 
-//! v [V] = Eq. 25 with the actuator limits of ``saturate`` for tau [N m]; with a current loop
-//! (K_i > 0) v = K_v tau + K_m theta_dot + K_i (tau / K_m - i) before the voltage clip.
-//! ``dv_di`` (n,): d v_j / d i_j (-K_i, 0 where v is clipped) [V/A].
-void motor_voltage(const Problem& pb, const Vec& tau, const Vec& dtheta, const Vec& cur, Vec& v,
-                   Vec& dv_di);
+//! v [V] = Eq. 25 with the actuator limits of ``saturate`` for tau [N m].
+//! v [V] of the torque command tau (Eq. 25, or the current loop), and d v_j / d i_j
+void motor_voltage(const Problem& pb, const Vec& tau, const Eigen::Ref<const Vec>& dtheta,
+                   const Eigen::Ref<const Vec>& cur, Vec& v, Vec& dv_di);
 
 }  // namespace bracing

@@ -236,6 +236,12 @@ void Rosenbrock::step(double t_stop) {
   const double eps = 1e-12 * std::max(1.0, std::abs(t_stop));
   bool rejected_before = false;
   for (;;) {
+    if (set_.max_steps > 0 && cnt_.steps + cnt_.rejected > set_.max_steps) {  // the work bound
+      char buf[160];
+      std::snprintf(buf, sizeof buf, "more than %ld steps by t = %.6g s (the inputs make the run "
+                    "too stiff)", set_.max_steps, t_);
+      throw StepCollapse(buf);
+    }
     h_ = std::min(h_, set_.max_step);
     const bool last = h_ >= t_stop - t_ - eps;
     const double h = last ? t_stop - t_ : h_;
@@ -305,7 +311,6 @@ void Rosenbrock::step(double t_stop) {
       double fac = err > 1e-10 ? 0.9 * std::pow(err, -tab_.error_exponent) : 5.0;
       fac = std::min(rejected_before ? 1.0 : 5.0, std::max(0.2, fac));
       h_ = h * fac;
-      check_budget();
       return;
     }
     ++cnt_.rejected;
@@ -316,17 +321,7 @@ void Rosenbrock::step(double t_stop) {
       std::snprintf(buf, sizeof buf, "step size fell to %.2e s at t = %.6g s", h_, t_);
       throw StepCollapse(buf);
     }
-    check_budget();
   }
-}
-
-void Rosenbrock::check_budget() const {
-  if (set_.max_steps <= 0 || cnt_.steps + cnt_.rejected <= set_.max_steps) return;
-  char buf[160];
-  std::snprintf(buf, sizeof buf,
-                "more than %ld steps by t = %.6g s (the inputs make the run too stiff)",
-                set_.max_steps, t_);
-  throw StepCollapse(buf);
 }
 
 void Rosenbrock::new_jacobian() {

@@ -86,7 +86,7 @@ struct IntegratorSettings {
   double rtol = 1e-6, atol = 1e-8;
   double max_step = 0.02;       //!< [s]
   double min_step = kMinStepS;  //!< [s] below it: StepCollapse
-  long max_steps = 0;           //!< more accepted + rejected steps (Counters): StepCollapse; 0: none
+  long max_steps = 0;           //!< accepted + rejected steps of the run before StepCollapse (0: none)
   int jacobian_age = 4;         //!< accepted steps a Jacobian serves at most
   std::string method = "rodas4";
   bool control_quadratures = true;  //!< the explicit components enter the error norm
@@ -131,7 +131,6 @@ class Rosenbrock {
 
  private:
   void new_jacobian();  //!< J and f_t at the current point (t_, y_)
-  void check_budget() const;  //!< throws StepCollapse past max_steps
   OdeSystem& sys_;
   IntegratorSettings set_;
   Counters& cnt_;

@@ -32,16 +32,15 @@ void Problem::finish() {
   require_positive(R, "R");
   require_positive(L, "L");
   require_finite(Kv, "Kv");
+  if (current_gain.size() != n) current_gain = Vec::Zero(n);
+  for (Eigen::Index k = 0; k < current_gain.size(); ++k)
+    if (!(current_gain[k] >= 0.0) || !std::isfinite(current_gain[k]))
+      fail("problem.current_loop_gain_V_per_A: must be finite and >= 0 V/A");
+  current_loop = (current_gain.array() > 0.0).any();
   require_finite(offsets, "offsets");
   require_finite(friction_K, "friction_K");
   require_finite(fn_desired, "fn_desired_N");
   require_finite(theta0, "theta0");
-  require_finite(current_gain, "current_loop_gain_V_per_A");
-  current_loop = false;
-  for (Eigen::Index k = 0; k < current_gain.size(); ++k) {
-    if (current_gain[k] < 0.0) fail("problem.current_loop_gain_V_per_A: must be >= 0 V/A");
-    current_loop = current_loop || current_gain[k] > 0.0;
-  }
   require_finite(sched_t, "payload_schedule_t_s");
   require_finite(sched_m, "payload_schedule_kg");
   if (sched_t.size() < 1) fail("problem.payload_schedule_t_s: need at least one entry");

@@ -4,7 +4,6 @@
 
 #include <Eigen/Core>
 
-#include <algorithm>
 #include <string>
 #include <vector>
 
@@ -19,12 +18,8 @@ using Mat3X = Eigen::Matrix<double, 3, Eigen::Dynamic>;
 //! touch-down hysteresis [m], smallest step [s], event location tolerance [s] (problem.py)
 constexpr double kTouchGapM = 1e-9;
 constexpr double kMinStepS = 1e-10;
+constexpr double kMaxStepsPerS = 20000.0;  //!< the work bound (bracing/problem.py MAX_STEPS_PER_S)
 constexpr double kEventTolS = 1e-9;
-//! the most steps (accepted + rejected) per simulated second, at least 1000 in all (problem.py)
-constexpr long kMaxStepsPerS = 20000;
-inline long step_budget(double duration_s) {
-  return std::max(1000L, static_cast<long>(kMaxStepsPerS * duration_s));
-}
 
 struct Problem {
   std::string model_text;             //!< Pinocchio text archive (Model.saveToString)
@@ -50,7 +45,8 @@ struct Problem {
   bool weighted_inverse = false, braced = false, free_gravity_compensation = false;
   bool saturate = false;
   Vec effort_limit, voltage_limit;    //!< (n,) [N m], [V]
-  Vec current_gain;                   //!< (n,) K_i of a current-controlled drive [V/A] (0: Eq. 25)
+  Vec current_gain;                   //!< (n,) K_i of a current-controlled drive [V/A]; 0: Eq. 25
+  bool current_loop = false;          //!< derived: any K_i > 0
   bool lift_off_continue = false;
   double lift_off_gap = 0.001;        //!< [m]
   bool estimator = false;
@@ -68,7 +64,6 @@ struct Problem {
   Vec P;                              //!< (p,) 1/|n_k|
   std::vector<int> online_slot;       //!< (p,) index among the online braces, -1 when fixed
   int n_online = 0;
-  bool current_loop = false;          //!< any K_i > 0: v = K_v tau + K_m theta_dot + K_i (tau / K_m - i)
 
   //! Checks what the shapes cannot (ranges, monotone times) and fills the derived fields.
   //! Throws std::invalid_argument with a one-line message naming the field.

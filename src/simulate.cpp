@@ -139,6 +139,8 @@ IntegratorSettings settings_for(const Problem& pb) {
   s.rtol = pb.rtol;
   s.atol = pb.atol;
   s.max_step = pb.max_step;
+  // the work bound of problem.py: MAX_STEPS_PER_S per simulated second, at least 1000
+  s.max_steps = std::max(1000L, static_cast<long>(kMaxStepsPerS * pb.t_out[pb.t_out.size() - 1]));
   return s;
 }
 
@@ -167,7 +169,6 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
     ContactEvents events(ode, settings, res.counters, rec, t_out, y);
     IntegratorSettings main_settings = settings;
     main_settings.eager_jacobian = settings.interpolate_outputs;  // the samples' output points
-    main_settings.max_steps = step_budget(T);  // the work bound of problem.py
     SampleScratch scratch;
     int next = 1;
     double h = first_step(T, settings.max_step);

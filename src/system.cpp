@@ -244,12 +244,11 @@ void System::current_columns(const Vec& y, Mat& out) {
     G.noalias() += rel_plant_.WT * dfn;
   }
   out.middleRows(n, n).noalias() = plant_.Minv * G;                          // Eq. 20
-  for (int k = 0; k < n; ++k)
-    out(2 * n + k, k) = (dv_di_[k] - pb.R[k]) / pb.L[k];                     // Eq. 21
+  for (int k = 0; k < n; ++k) out(2 * n + k, k) = (dv_di_[k] - pb.R[k]) / pb.L[k];  // Eq. 21
   if (pb.estimator) out.middleRows(i_phat, n) = G;
   const int qo = nd;
   for (int k = 0; k < n; ++k) {
-    out(qo + k, k) = v_[k] + cur[k] * dv_di_[k];   // v_k i_k (v_k depends on i_k with a current loop)
+    out(qo + k, k) = v_[k] + dv_di_[k] * cur[k];   // v_k i_k (v depends on i_k in a loop)
     out(qo + n, k) = 2.0 * pb.R[k] * cur[k];       // R i^2
   }
   for (int j = 0; j < s; ++j) {

@@ -114,9 +114,6 @@ RHS_CASES = {
     "planar6r_two_braces": (("planar6r_two_braces",), None),
     "planar6r, brace 1 lifted, still braced": (("planar6r_two_braces",), ((0,), (0, 1))),
     "ur5_table_braced (inertia-weighted)": (("ur5_table_braced",), None),
-    "fig4_braced, current loop K_i 20 V/A": (("fig4_braced", CURRENT_LOOP), None),
-    "fig4_free, current loop, saturated": (("fig4_free", CURRENT_LOOP, "limits=\"saturate\"",
-                                            "motor.voltage_limit_V=8.0"), None),
 }
 
 
@@ -369,9 +366,7 @@ def test_fig4_free_run(free_python: SimulationResult) -> None:
     (*NORMAL2, "duration_s=10"),
     ("planar6r_two_braces", "duration_s=10"),
     ("ur5_table_braced", "duration_s=10"),
-    ("fig4_braced", CURRENT_LOOP, "duration_s=3"),
-], ids=["normal [0,0,2] alpha 10 beta 35", "planar6r_two_braces", "ur5_table_braced",
-        "current loop"])
+], ids=["normal [0,0,2] alpha 10 beta 35", "planar6r_two_braces", "ur5_table_braced"])
 def test_runs_equal_the_python_engines(args: tuple[str, ...]) -> None:
     sim, pb = _build(*args)
     s = native.run(pb)
@@ -562,6 +557,27 @@ def test_analytic_current_columns_equal_finite_differences(args: tuple[str, ...]
         fd, cur = J["fd"][:, 2 * n:3 * n], J["current"]
         assert cur.shape == fd.shape
         assert np.abs(cur - fd).max() < 1e-5 * np.abs(fd).max()   # the FD roundoff
+
+
+def test_current_controlled_drive_equals_the_python_engine() -> None:
+    """v = K_v tau + K_m dq + K_i (tau / K_m - i) (clipped at 8 V with ``saturate``) at random
+    states, and a 3 s run with the current loop (main's RHS case "current loop, saturated"
+    covers the same; this one keeps it covered on this branch)."""
+    for args in (("fig4_braced", CURRENT_LOOP),
+                 ("fig4_free", CURRENT_LOOP, 'limits="saturate"', "motor.voltage_limit_V=8.0")):
+        sim, pb = _build(*args)
+        sets = tuple(range(pb.p)) if sim.braced else ()
+        loop = sim.closed_loop()
+        for t, y in _random_states(sim, pb, 4, seed=9):
+            out, _, v_ref = loop.derivative(t, y, sets, sets)
+            got = native.rhs(pb, t, y, sets, sets)
+            assert np.abs(got["f"] - out).max() <= 1e-11 * np.abs(out).max()
+            assert np.abs(got["v"] - v_ref).max() <= 1e-11 * (1.0 + np.abs(v_ref).max())
+    sim, pb = _build("fig4_braced", CURRENT_LOOP, "duration_s=3")
+    s = native.run(pb)
+    r = _python(sim)
+    assert s.stop_reason is None and r.stop_reason is None
+    _compare(s, r)
 
 
 @pytest.mark.parametrize("args", [("fig4_braced",), ("fig4_free", "duration_s=10"),
