@@ -177,8 +177,8 @@ void RosenbrockTableau::transform4(const double alpha[4][4], const double Gamma[
 }
 
 // ---------------------------------------------------------------------------- Jacobian
-void OdeSystem::fd_column(double t, const Vec& y, const Vec& f, int j, Mat& J, Vec& yp,
-                          Vec& fp) {
+double OdeSystem::fd_column(double t, const Vec& y, const Vec& f, int j, Mat& J, Vec& yp,
+                            Vec& fp) {
   const double root_eps = std::sqrt(std::numeric_limits<double>::epsilon());
   const double delta = root_eps * std::max(std::abs(y[j]), 0.1);
   yp[j] = y[j] + delta;
@@ -186,6 +186,7 @@ void OdeSystem::fd_column(double t, const Vec& y, const Vec& f, int j, Mat& J, V
   probe(t, yp, fp);
   J.col(j) = (fp - f) / dj;
   yp[j] = y[j];
+  return dj;
 }
 
 int OdeSystem::jacobian(double t, const Vec& y, const Vec& f, Mat& J) {
@@ -196,17 +197,25 @@ int OdeSystem::jacobian(double t, const Vec& y, const Vec& f, Mat& J) {
   return nd;
 }
 
+double OdeSystem::time_derivative(double t, const Vec& y, const Vec& f, Vec& ft) {
+  const double dt = std::sqrt(std::numeric_limits<double>::epsilon()) * std::max(std::abs(t), 1.0);
+  probe(t + dt, y, ft);
+  ft = (ft - f) / dt;
+  return dt;
+}
+
 // ---------------------------------------------------------------------------- stepping
 Rosenbrock::Rosenbrock(OdeSystem& sys, const IntegratorSettings& settings, Counters& counters)
     : sys_(sys), set_(settings), cnt_(counters), tab_(RosenbrockTableau::by_name(settings.method)),
-      ny_(sys.size()), nd_(sys.stiff_size()), lu_(sys.stiff_size()) {
+      ny_(sys.size()), nd_(sys.stiff_size()), m_(sys.second_order_size()),
+      lu_(sys.stiff_size() - sys.second_order_size()) {
   for (auto& u : u_) u.resize(ny_);
   stage_y_.resize(ny_);
   stage_f_.resize(ny_);
   rhs_.resize(ny_);
   y1_.resize(ny_);
   err_.resize(ny_);
-  W_.resize(nd_, nd_);
+  W_.resize(nd_ - m_, nd_ - m_);
 }
 
 void Rosenbrock::start(double t, const Vec& y, double h0) {
@@ -237,22 +246,18 @@ void Rosenbrock::step(double t_stop) {
     const bool last = h_ >= t_stop - t_ - eps;
     const double h = last ? t_stop - t_ : h_;
     const int age_limit = tab_.w_method ? set_.jacobian_age : 1;
-    if (!jac_valid_ || jac_age_ >= age_limit || (rejected_before && !jac_fresh_)) {
-      sys_.jacobian(t_, y_, f_, J_);
-      ++cnt_.jacobians;
-      jac_valid_ = jac_fresh_ = true;
-      jac_age_ = 0;
-      if (!tab_.w_method) {
-        // f_t by a forward difference in t (the dynamic states only)
-        const double dt = std::sqrt(std::numeric_limits<double>::epsilon()) *
-                          std::max(std::abs(t_), 1.0);
-        sys_.probe(t_ + dt, y_, yt_);
-        ft_ = (yt_ - f_) / dt;
-      }
-    }
-    const double inv_hg = 1.0 / (h * tab_.gamma);
-    W_ = -J_.topRows(nd_);
-    W_.diagonal().array() += inv_hg;
+    if (!jac_valid_ || jac_age_ >= age_limit || (rejected_before && !jac_fresh_)) new_jacobian();
+    if (!rejected_before) jac_at_start_ = jac_fresh_;
+    // the stage matrix W = I / (h gamma) - J of the dynamic states. With the second-order
+    // structure (J's first m rows are [0 I 0]: y_k' = y_{m+k}) the positions' stage values follow
+    // from the others, u_1 = h gamma (r_1 + u_2[:m]), and u_2 solves the reduced system
+    //   (I / (h gamma) - J_22 - h gamma J_21 E) u_2 = r_2 + h gamma J_21 r_1,  E u_2 = u_2[:m]
+    // (Hairer & Wanner's rodas.f, the M1 > 0 option): an LU of size nd - m instead of nd.
+    const double hg = h * tab_.gamma;
+    const int m = m_, r = nd_ - m_;
+    W_ = -J_.block(m, m, r, r);
+    W_.diagonal().array() += 1.0 / hg;
+    if (m > 0) W_.leftCols(m) -= hg * J_.block(m, 0, r, m);
     lu_.compute(W_);
     const int S = tab_.stages;
     for (int i = 0; i < S; ++i) {
@@ -266,9 +271,16 @@ void Rosenbrock::step(double t_stop) {
       rhs_ = stage_f_;
       for (int j = 0; j < i; ++j) rhs_ += (tab_.c[i][j] / h) * u_[j];
       if (tab_.d[i] != 0.0) rhs_ += (tab_.d[i] * h) * ft_;
-      u_[i].head(nd_) = lu_.solve(rhs_.head(nd_));
+      if (m > 0) {
+        rhs2_ = rhs_.segment(m, r);
+        rhs2_.noalias() += hg * (J_.block(m, 0, r, m) * rhs_.head(m));
+        u_[i].segment(m, r) = lu_.solve(rhs2_);
+        u_[i].head(m) = hg * (rhs_.head(m) + u_[i].segment(m, m));
+      } else {
+        u_[i].head(nd_) = lu_.solve(rhs_.head(nd_));
+      }
       u_[i].tail(ny_ - nd_) =
-          (h * tab_.gamma) * (rhs_.tail(ny_ - nd_) + J_.bottomRows(ny_ - nd_) * u_[i].head(nd_));
+          hg * (rhs_.tail(ny_ - nd_) + J_.bottomRows(ny_ - nd_) * u_[i].head(nd_));
     }
     y1_ = y_;
     err_.setZero();
@@ -295,6 +307,7 @@ void Rosenbrock::step(double t_stop) {
       ++cnt_.steps;
       ++jac_age_;
       jac_fresh_ = false;
+      if (set_.eager_jacobian && !tab_.w_method) new_jacobian();
       double fac = err > 1e-10 ? 0.9 * std::pow(err, -tab_.error_exponent) : 5.0;
       fac = std::min(rejected_before ? 1.0 : 5.0, std::max(0.2, fac));
       h_ = h * fac;
@@ -309,6 +322,14 @@ void Rosenbrock::step(double t_stop) {
       throw StepCollapse(buf);
     }
   }
+}
+
+void Rosenbrock::new_jacobian() {
+  sys_.jacobian(t_, y_, f_, J_);
+  ++cnt_.jacobians;
+  jac_valid_ = jac_fresh_ = true;
+  jac_age_ = 0;
+  if (!tab_.w_method) sys_.time_derivative(t_, y_, f_, ft_);  // RODAS4's d_i h f_t
 }
 
 void Rosenbrock::interpolate(double t, Vec& out) const {

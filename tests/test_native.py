@@ -37,6 +37,7 @@ ROUND = {"fig4_braced": 30.0}
 # the case of issue 8 that really stops with Painlevé: case A, y_d2 = 0.2 m, 1.0 kg
 PAINLEVE = ("fig16_base", "braces.0.initial_m=[0.2,0.0]", "braces.0.target_m=[0.2,0.0]",
             "target.center_m=[0.8,0.5]", "hand.initial_m=[0.8,0.5]", "payload_kg=1.0")
+CURRENT_LOOP = "motor.current_loop_gain_V_per_A=20"
 NORMAL2 = ("fig4_braced", "braces.0.normal=[0,0,2]", "numerics.baumgarte_alpha=10",
            "numerics.baumgarte_beta=35")
 
@@ -426,6 +427,22 @@ def test_painleve_stop() -> None:
     _compare(s, r, upto=len(s.t) - round(1.0 / (s.t[1] - s.t[0])))
 
 
+@pytest.mark.parametrize("stiff", ["numerics.slip_width_mps=1e-12", "motor.Kv=1e12"])
+def test_absurdly_stiff_inputs_end_at_the_work_bound(stiff: str) -> None:
+    """More than problem.step_budget steps (accepted + rejected) end the run as diverged, with
+    the Python engine's message (its steps were unbounded before: 9.4 million in 276 s for the
+    first input)."""
+    from bracing.problem import step_budget
+
+    _, pb = _build("fig4_braced", "duration_s=0.1", stiff)
+    s = native.run(pb)
+    budget = step_budget(0.1)
+    assert s.stop_reason == "diverged"
+    assert s.stop_message.startswith(f"diverged: more than {budget} steps by t = ")
+    assert "(the inputs make the run too stiff) (stopped at t = 0.00 s)" in s.stop_message
+    assert budget < s.steps + s.rejected <= budget + 1
+
+
 # ---------------------------------------------------------------- impact, power balance
 def test_plastic_impact_minimises_the_kinetic_energy_distance() -> None:
     """After the impact the approach speeds are 0 and the velocity is the one closest to the one
@@ -540,7 +557,9 @@ def test_progress_is_called_a_few_times_per_simulated_second() -> None:
 
 
 @pytest.mark.parametrize("args", [("fig4_braced", "payload_kg=0.4"), ("planar6r_two_braces",),
-                                  ("fig4_free",)])
+                                  ("fig4_free",), ("fig4_braced", CURRENT_LOOP),
+                                  ("fig4_free", CURRENT_LOOP, 'limits="saturate"',
+                                   "motor.voltage_limit_V=8.0")])
 def test_analytic_current_columns_equal_finite_differences(args: tuple[str, ...]) -> None:
     """The integrator's Jacobian takes d f / d i analytically at a step's end: it equals the
     finite-difference columns (every row: dynamics, estimator-free quadratures)."""
@@ -552,6 +571,47 @@ def test_analytic_current_columns_equal_finite_differences(args: tuple[str, ...]
         fd, cur = J["fd"][:, 2 * n:3 * n], J["current"]
         assert cur.shape == fd.shape
         assert np.abs(cur - fd).max() < 1e-5 * np.abs(fd).max()   # the FD roundoff
+
+
+def test_current_controlled_drive_equals_the_python_engine() -> None:
+    """v = K_v tau + K_m dq + K_i (tau / K_m - i) (clipped at 8 V with ``saturate``) at random
+    states, and a 3 s run with the current loop (main's RHS case "current loop, saturated"
+    covers the same; this one keeps it covered on this branch)."""
+    for args in (("fig4_braced", CURRENT_LOOP),
+                 ("fig4_free", CURRENT_LOOP, 'limits="saturate"', "motor.voltage_limit_V=8.0")):
+        sim, pb = _build(*args)
+        sets = tuple(range(pb.p)) if sim.braced else ()
+        loop = sim.closed_loop()
+        for t, y in _random_states(sim, pb, 4, seed=9):
+            out, _, v_ref = loop.derivative(t, y, sets, sets)
+            got = native.rhs(pb, t, y, sets, sets)
+            assert np.abs(got["f"] - out).max() <= 1e-11 * np.abs(out).max()
+            assert np.abs(got["v"] - v_ref).max() <= 1e-11 * (1.0 + np.abs(v_ref).max())
+    sim, pb = _build("fig4_braced", CURRENT_LOOP, "duration_s=3")
+    s = native.run(pb)
+    r = _python(sim)
+    assert s.stop_reason is None and r.stop_reason is None
+    _compare(s, r)
+
+
+@pytest.mark.parametrize("args", [("fig4_braced",), ("fig4_free", "duration_s=10"),
+                                  ("lift_off_fast_circle", "lift_off=continue", "duration_s=6")])
+def test_interpolated_outputs_equal_evaluations_at_the_samples(args: tuple[str, ...]) -> None:
+    """The samples take v and f_n from their cubic Hermite between the steps (the derivatives from
+    the Jacobians at both ends): the same steps and states as a run that evaluates the right-hand
+    side at every sampled state, and v, f_n within 1e-6 of their scale of it (across lift-offs
+    and touch-downs too)."""
+    _, pb = _build(*args)
+    dense = native.run(pb, interpolate_outputs=True)
+    exact = native.run(pb)
+    assert dense.steps == exact.steps and dense.events == exact.events
+    assert dense.evaluations < exact.evaluations
+    for name in ("theta", "dtheta", "i", "energy_in", "losses", "hand", "brace", "constraint"):
+        assert np.array_equal(getattr(dense, name), getattr(exact, name), equal_nan=True), name
+    for name in ("v", "fn"):
+        a, b = getattr(dense, name), getattr(exact, name)
+        if b.size:
+            assert np.abs(a - b).max() <= 1e-6 * np.abs(b).max(), name
 
 
 def test_runs_in_threads_equal_serial_runs() -> None:
