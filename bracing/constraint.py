@@ -123,6 +123,20 @@ class BraceConstraint:
         self.unit_normals = np.array([s.unit_normal for s in surfaces]).reshape(-1, 3)
         self.offsets = np.array([s.offset_m for s in surfaces], dtype=float)
         self.P = 1.0 / np.linalg.norm(self.normals, axis=1) if surfaces else np.zeros(0)
+        # Eq. 2-13 on the stacked points (3p rows: x, y, z of point 0, then of point 1, ...):
+        # per-point dot products and projections become block-diagonal matrix products, so the
+        # arithmetic of one state is a dozen small products whatever p is
+        p = self.p
+        self._normal_rows = np.zeros((p, 3 * p))       # row k: n_k in the columns of point k
+        self._tangent = np.zeros((3 * p, 3 * p))       # block k: I - u_k u_k^T
+        self._point_sum = np.zeros((p, 3 * p))         # row k: ones in the columns of point k
+        for k in range(p):
+            blk = slice(3 * k, 3 * k + 3)
+            u = self.unit_normals[k]
+            self._normal_rows[k, blk] = self.normals[k]
+            self._tangent[blk, blk] = np.eye(3) - np.outer(u, u)
+            self._point_sum[k, blk] = 1.0
+        self._point_spread = np.ascontiguousarray(self._point_sum.T)   # (3p, p)
 
     @property
     def p(self) -> int:
@@ -140,24 +154,29 @@ class BraceConstraint:
         """Evaluate Eq. 2-13 at one state.
 
         Args:
-            r: brace point positions (p, 3) [m].
-            J: their linear world Jacobians (p, 3, n) [m/rad] (Eq. 4).
-            drift_vec: their classical accelerations at zero joint acceleration (p, 3) [m/s^2].
+            r: brace point positions (p, 3) [m] (or stacked, (3p,)).
+            J: their linear world Jacobians (p, 3, n) [m/rad] (Eq. 4) (or stacked, (3p, n)).
+            drift_vec: their classical accelerations at zero joint acceleration (p, 3) [m/s^2]
+                (or stacked, (3p,)).
             dq: joint rates (n,) [rad/s].
         """
-        nrm, un = self.normals, self.unit_normals
-        rdot = J @ dq                                             # (p, 3)
-        C = (nrm * r).sum(axis=1) - self.offsets                   # Eq. 2
-        Cdot = (nrm * rdot).sum(axis=1)
-        drift = (nrm * drift_vec).sum(axis=1)                     # Eq. 12
-        Cq = (nrm[:, None, :] @ J)[:, 0, :]                        # dC/dq^T (p, n)
-        vt = rdot - (un * rdot).sum(axis=1)[:, None] * un          # sliding velocity
-        slip = np.sqrt((vt * vt).sum(axis=1))
-        slip_dir = vt / np.sqrt(slip**2 + self.width2)[:, None]   # regularised Eq. 6
-        Jt_T = (slip_dir[:, None, :] @ J)[:, 0, :].T               # Eq. 6, 8
-        return ConstraintTerms(r=r, J=J, rdot=rdot, C=C, Cdot=Cdot, Cq=Cq, Jc_T=Cq.T * self.P,
-                               Jt_T=Jt_T, drift=drift, slip=slip, slip_dir=slip_dir,
-                               P=self.P, K=self.K)                 # Jc: Eq. 5, 7
+        p, n = self.p, dq.shape[0]
+        r, J, drift_vec = r.reshape(3 * p), J.reshape(3 * p, n), drift_vec.reshape(3 * p)
+        nrm = self._normal_rows                                     # (p, 3p)
+        rdot = J.dot(dq)                                            # (3p,)
+        C = nrm.dot(r) - self.offsets                               # Eq. 2
+        Cdot = nrm.dot(rdot)
+        drift = nrm.dot(drift_vec)                                  # Eq. 12
+        Cq = nrm.dot(J)                                             # dC/dq^T (p, n)
+        vt = self._tangent.dot(rdot)                                # sliding velocity (3p,)
+        slip = np.sqrt(self._point_sum.dot(vt * vt))                # (p,)
+        spread = self._point_spread                                 # (3p, p)
+        slip_dir = vt / spread.dot(np.sqrt(slip * slip + self.width2))   # regularised Eq. 6
+        Jt_T = J.T.dot(spread * slip_dir[:, None])                  # Eq. 6, 8 (n, p)
+        return ConstraintTerms(r=r.reshape(p, 3), J=J.reshape(p, 3, n), rdot=rdot.reshape(p, 3),
+                               C=C, Cdot=Cdot, Cq=Cq, Jc_T=Cq.T * self.P, Jt_T=Jt_T,
+                               drift=drift, slip=slip, slip_dir=slip_dir.reshape(p, 3),
+                               P=self.P, K=self.K)                  # Jc: Eq. 5, 7
 
 
 class ForceRelation(NamedTuple):
@@ -177,15 +196,15 @@ class ForceRelation(NamedTuple):
 
     def force(self, tau: np.ndarray) -> np.ndarray:
         """f_n [N] from Eq. 1 for joint torques tau [N·m]: A f_n = a - B tau."""
-        rhs = self.a - self.B @ np.asarray(tau, dtype=float)
+        rhs = self.a - self.B.dot(tau)
         return rhs / self.A[0, 0] if len(rhs) == 1 else np.linalg.solve(self.A, rhs)
 
     def painleve_margin(self, P: np.ndarray) -> tuple[float, float]:
         """(smallest real part of the eigenvalues of A, smallest eigenvalue of sym(M_c P)):
         A -> 0 while M_c P stays positive is the Painlevé case."""
-        McP = self.Mc * P[None, :]
         if len(P) == 1:
-            return float(self.A[0, 0]), float(McP[0, 0])
+            return float(self.A[0, 0]), float(self.Mc[0, 0] * P[0])
+        McP = self.Mc * P
         return (float(np.min(np.linalg.eigvals(self.A).real)),
                 float(np.min(np.linalg.eigvalsh(0.5 * (McP + McP.T)))))
 
@@ -206,8 +225,8 @@ def force_relation(
             (Baumgarte: 2 alpha Cdot + beta^2 C), ``None`` for the exact Eq. 12.
     """
     drift = terms.drift if stabilisation is None else terms.drift + stabilisation
-    B = terms.Cq @ Minv                                   # Eq. 16
-    Mc = B @ terms.Cq.T                                   # Eq. 15
-    A = Mc * terms.P[None, :] - (B @ terms.Jt_T) * terms.K[None, :]   # Eq. 19
-    a = B @ np.asarray(bias, dtype=float) - drift         # Eq. 17
+    B = terms.Cq.dot(Minv)                                # Eq. 16
+    Mc = B.dot(terms.Cq.T)                                # Eq. 15
+    A = Mc * terms.P - B.dot(terms.Jt_T) * terms.K        # Eq. 19 (P, K scale the columns)
+    a = B.dot(bias) - drift                               # Eq. 17
     return ForceRelation(B=B, a=a, A=A, Mc=Mc)

@@ -33,6 +33,7 @@ class CircleTarget:
     _c: np.ndarray = field(init=False, repr=False, compare=False)
     _ru: np.ndarray = field(init=False, repr=False, compare=False)
     _rv: np.ndarray = field(init=False, repr=False, compare=False)
+    _w: float = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.radius_m) and self.radius_m >= 0):
@@ -42,6 +43,7 @@ class CircleTarget:
         object.__setattr__(self, "_c", np.asarray(self.center_m, dtype=float))
         object.__setattr__(self, "_ru", self.radius_m * np.asarray(self.u, dtype=float))
         object.__setattr__(self, "_rv", self.radius_m * np.asarray(self.v, dtype=float))
+        object.__setattr__(self, "_w", 2.0 * math.pi / self.period_s)
 
     @classmethod
     def from_vectors(cls, center: np.ndarray, rho_u: np.ndarray, rho_v: np.ndarray,
@@ -57,7 +59,7 @@ class CircleTarget:
     @property
     def omega(self) -> float:
         """w = 2 pi / T [rad/s]."""
-        return 2.0 * math.pi / self.period_s
+        return self._w
 
     @property
     def center(self) -> np.ndarray:
@@ -76,7 +78,7 @@ class CircleTarget:
 
     def position(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """(r_d [m], dr_d/dt [m/s]) at time t [s] (Eq. 26-27)."""
-        w = self.omega
+        w = self._w
         c, s = math.cos(w * t), math.sin(w * t)
         return self._c + c * self._ru + s * self._rv, w * (c * self._rv - s * self._ru)
 
@@ -102,8 +104,8 @@ class HandTask:
     def torque(self, t: float, st: StateTerms) -> np.ndarray:
         """The hand term of Eq. 24 (and Eq. 31) [N·m] at time t [s]."""
         rd, drd = self.target.position(t)
-        force = self.Kp @ (rd - st.hand) + self.Kd @ (drd - st.hand_vel)
-        return st.J_hand.T @ force
+        force = self.Kp.dot(rd - st.hand) + self.Kd.dot(drd - st.hand_vel)
+        return st.J_hand.T.dot(force)
 
 
 @dataclass(frozen=True)
@@ -119,10 +121,15 @@ class Saturation:
     voltage_V: np.ndarray
 
     def torque(self, tau: np.ndarray) -> np.ndarray:
-        return np.clip(tau, -self.effort_Nm, self.effort_Nm)
+        return clip(tau, self.effort_Nm)
 
     def voltage(self, v: np.ndarray) -> np.ndarray:
-        return np.clip(v, -self.voltage_V, self.voltage_V)
+        return clip(v, self.voltage_V)
+
+
+def clip(x: np.ndarray, limit: np.ndarray) -> np.ndarray:
+    """x clipped to [-limit, limit] elementwise (np.clip's values, a third of its overhead)."""
+    return np.minimum(np.maximum(x, -limit), limit)
 
 
 def bracing_torque(rel: ForceRelation, Cq: np.ndarray, fn_desired: np.ndarray, p: np.ndarray,
@@ -136,14 +143,14 @@ def bracing_torque(rel: ForceRelation, Cq: np.ndarray, fn_desired: np.ndarray, p
     f_n = f_nd); B^#'s force term loads the joints in proportion to how they move the brace
     points (C_q^T), not to how light they are (B^T = M^-1 C_q^T).
     """
-    rhs = rel.a - rel.A @ np.asarray(fn_desired, dtype=float) - rel.B @ p
+    rhs = rel.a - rel.A.dot(fn_desired) - rel.B.dot(p)
     one = len(rhs) == 1
     if weighted:
         lam = rhs / rel.Mc[0, 0] if one else np.linalg.solve(rel.Mc, rhs)
-        return Cq.T @ lam + p
-    BBt = rel.B @ rel.B.T
-    B_pinv = rel.B.T / BBt[0, 0] if one else rel.B.T @ np.linalg.inv(BBt)
-    return B_pinv @ rhs + p
+        return Cq.T.dot(lam) + p
+    BBt = rel.B.dot(rel.B.T)
+    B_pinv = rel.B.T / BBt[0, 0] if one else rel.B.T.dot(np.linalg.inv(BBt))
+    return B_pinv.dot(rhs) + p
 
 
 class BracingController:
@@ -172,6 +179,7 @@ class BracingController:
         self.fn_desired = np.asarray(fn_desired, dtype=float)
         self.brace_Kp = np.asarray(brace_Kp, dtype=float).reshape(-1, 3, 3)
         self.brace_Kd = np.asarray(brace_Kd, dtype=float).reshape(-1, 3, 3)
+        self._no_rates = np.zeros((len(self.brace_Kp), 3))
         self.Kv = np.asarray(Kv, dtype=float)
         self.saturation = saturation
 
@@ -180,12 +188,12 @@ class BracingController:
         """p of Eq. 24 [N·m] for brace targets (p, 3) [m] moving at ``target_rates`` [m/s]."""
         b = st.brace
         assert b is not None
-        rates = np.zeros_like(targets) if target_rates is None else target_rates
+        rates = self._no_rates if target_rates is None else target_rates
         p = self.hand.torque(t, st)
+        Kp, Kd, r, rdot, J = self.brace_Kp, self.brace_Kd, b.r, b.rdot, b.J
         for k in range(len(targets)):
-            force = self.brace_Kp[k] @ (targets[k] - b.r[k]) + self.brace_Kd[k] @ (
-                rates[k] - b.rdot[k])
-            p = p + b.J[k].T @ force
+            force = Kp[k].dot(targets[k] - r[k]) + Kd[k].dot(rates[k] - rdot[k])
+            p = p + J[k].T.dot(force)
         return p
 
     def torque(self, t: float, st: StateTerms, targets: np.ndarray,

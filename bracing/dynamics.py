@@ -13,6 +13,7 @@ its surface; the exact Eq. 12 is alpha = beta = 0.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -22,6 +23,15 @@ from bracing.constraint import BraceConstraint, ConstraintTerms, ForceRelation, 
 from bracing.errors import InvalidParameter
 from bracing.model import LWA, RobotModel
 from bracing.motor import DriveParameters
+
+#: f_n of a free arm (no brace point in contact) [N]
+_NO_FORCE = np.zeros(0)
+_NO_FORCE.flags.writeable = False
+
+
+def _stacked(arrays: list[np.ndarray]) -> np.ndarray:
+    """The per-point arrays one after the other (the one array itself for one point)."""
+    return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
 
 
 class PainleveStop(Exception):
@@ -95,6 +105,8 @@ class CoupledDynamics:
         self.beta2 = float(baumgarte_beta) ** 2
         self.painleve_ratio = float(painleve_ratio)
         self.model.armature = drive.Jm.copy()  # crba and aba then give M + J_m (Eq. 20)
+        self._D_total = drive.D_total
+        self._two_alpha = self.alpha * 2.0
 
     @property
     def braced(self) -> bool:
@@ -111,29 +123,30 @@ class CoupledDynamics:
         model, data = self.model, self.data
         # M + J_m, h + g, joint Jacobians, velocities and the zero-ddq accelerations (drift)
         pin.computeAllTerms(model, data, q, dq)
-        Mbar = data.M.copy()   # data.M / data.nle / translations are views into Data
+        Mbar = data.M.copy()   # data.M / data.nle are views into Data
         nle = data.nle.copy()
-        Minv = pin.computeMinverse(model, data, q)
-        bias = nle + self.drive.D_total * dq
+        Minv = pin.computeMinverse(model, data, q)   # a new array
+        bias = nle + self._D_total * dq
         hid = self.robot.hand_fid
-        hand = pin.updateFramePlacement(model, data, hid).translation.copy()
+        hand = pin.updateFramePlacement(model, data, hid).translation   # of a new SE3
         J_hand = pin.getFrameJacobian(model, data, hid, LWA)[:3]
         brace = relation = None
         use_brace = self.braced if braced is None else (braced and self.braced)
         if use_brace:
             assert self.constraint is not None
             fids = self.constraint.frame_ids
-            r = np.array([pin.updateFramePlacement(model, data, f).translation for f in fids])
-            J = np.array([pin.getFrameJacobian(model, data, f, LWA)[:3] for f in fids])
-            acc = np.array([pin.getFrameClassicalAcceleration(model, data, f, LWA).linear
+            # the brace points stacked (3p rows), as BraceConstraint.terms reads them
+            r = _stacked([pin.updateFramePlacement(model, data, f).translation for f in fids])
+            J = _stacked([pin.getFrameJacobian(model, data, f, LWA)[:3] for f in fids])
+            acc = _stacked([pin.getFrameClassicalAcceleration(model, data, f, LWA).linear
                             for f in fids])
             brace = self.constraint.terms(r, J, acc, dq)
-            stab = self.alpha * 2.0 * brace.Cdot + self.beta2 * brace.C
+            stab = self._two_alpha * brace.Cdot + self.beta2 * brace.C
             relation = force_relation(brace, Minv, bias, stab)
         g = pin.computeGeneralizedGravity(model, data, q).copy() if gravity else None
         return StateTerms(Mbar=Mbar, Minv=Minv, nle=nle, bias=bias, hand=hand,
-                          hand_vel=J_hand @ dq, J_hand=J_hand, brace=brace, relation=relation,
-                          g=g)
+                          hand_vel=J_hand.dot(dq), J_hand=J_hand, brace=brace,
+                          relation=relation, g=g)
 
     def check_painleve(self, st: StateTerms) -> None:
         """Raise :class:`PainleveStop` when friction drives A (Eq. 19) to zero or below."""
@@ -143,7 +156,7 @@ class CoupledDynamics:
     def check_margin(self, a_min: float, r_min: float) -> None:
         """Stop when the smallest eigenvalue of A falls below ``painleve_ratio`` of M_c P's (a
         non-finite A or M_c P is a numerical overflow, reported as divergence)."""
-        if not (np.isfinite(a_min) and np.isfinite(r_min)):
+        if not (math.isfinite(a_min) and math.isfinite(r_min)):
             raise FloatingPointError(f"the brace terms are not finite (A = {a_min:.3g}, "
                                      f"M_c P = {r_min:.3g})")
         if not a_min > self.painleve_ratio * r_min:
@@ -153,13 +166,13 @@ class CoupledDynamics:
 
     def accelerations(self, st: StateTerms, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """ddq [rad/s^2] and f_n [N] for joint torques tau [N·m] (the mechanical rows of Eq. 22)."""
+        tau = np.asarray(tau, dtype=float)
         if st.relation is None or st.brace is None:
-            return st.Minv @ (tau - st.bias), np.zeros(0)
+            return st.Minv.dot(tau - st.bias), _NO_FORCE
         self.check_painleve(st)
         fn = st.relation.force(tau)                                              # Eq. 1
         b = st.brace
-        ddq = st.Minv @ (np.asarray(tau, dtype=float) - st.bias
-                         + (b.Jc_T - b.Jt_T * b.K[None, :]) @ fn)                # Eq. 20
+        ddq = st.Minv.dot(tau - st.bias + (b.Jc_T - b.Jt_T * b.K).dot(fn))        # Eq. 20
         return ddq, fn
 
     def rates(

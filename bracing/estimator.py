@@ -69,19 +69,20 @@ class PayloadObserver:
 
     def momentum(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """p_0 = M_0 theta_dot [N·m·s]."""
-        return pin.crba(self.model, self.data, q) @ dq
+        return pin.crba(self.model, self.data, q).dot(dq)
 
     def rates(self, q: np.ndarray, dq: np.ndarray, tau_m: np.ndarray, tau_c: np.ndarray,
               p_hat: np.ndarray, m_hat: float) -> tuple[np.ndarray, float, float]:
         """(dp_hat/dt [N·m], dm_hat/dt [kg/s], m_raw [kg]) at one state."""
         model, data = self.model, self.data
-        p0 = pin.crba(model, data, q) @ dq
+        gains = self.gains
+        p0 = pin.crba(model, data, q).dot(dq)
         C0 = pin.computeCoriolisMatrix(model, data, q, dq)
         g0 = pin.computeGeneralizedGravity(model, data, q)
-        r = self.gains.observer_gain_per_s * (p0 - p_hat)
-        dp_hat = tau_m + tau_c - self.D * dq + C0.T @ dq - g0 + r
+        r = gains.observer_gain_per_s * (p0 - p_hat)
+        dp_hat = tau_m + tau_c - self.D * dq + C0.T.dot(dq) - g0 + r
         J_P = pin.computeFrameJacobian(model, data, q, self.payload_fid, LWA)[:3]
-        phi = -J_P.T @ self.g_w
-        m_raw = -float(phi @ r) / (float(phi @ phi) + 1e-12)
-        dm_hat = (min(max(m_raw, 0.0), self.gains.max_kg) - m_hat) / self.gains.time_constant_s
+        phi = -J_P.T.dot(self.g_w)
+        m_raw = -float(phi.dot(r)) / (float(phi.dot(phi)) + 1e-12)
+        dm_hat = (min(max(m_raw, 0.0), gains.max_kg) - m_hat) / gains.time_constant_s
         return dp_hat, dm_hat, m_raw

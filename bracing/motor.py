@@ -143,11 +143,20 @@ class VoltageLaw:
     Km: np.ndarray
     current_gain: np.ndarray
     voltage_limit: np.ndarray | None = None
+    _current_loop: bool = field(init=False, repr=False, compare=False)
+    _lower: np.ndarray | None = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "_current_loop", bool(np.any(self.current_gain > 0)))
+        object.__setattr__(self, "_lower", None if self.voltage_limit is None
+                           else -np.asarray(self.voltage_limit, dtype=float))
 
     def voltage(self, tau: np.ndarray, dq: np.ndarray, i: np.ndarray) -> np.ndarray:
         """v [V] for the torque command tau [N·m] at joint rates dq [rad/s], currents i [A]."""
         v = self.Kv * tau
-        if np.any(self.current_gain > 0):
+        if self._current_loop:
             v = v + self.Km * dq + self.current_gain * (tau / self.Km - i)
-        return v if self.voltage_limit is None else np.clip(v, -self.voltage_limit,
-                                                             self.voltage_limit)
+        lower, upper = self._lower, self.voltage_limit
+        if lower is None or upper is None:
+            return v
+        return np.minimum(np.maximum(v, lower), upper)       # np.clip's values, faster

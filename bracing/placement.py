@@ -11,6 +11,7 @@ hand keeps drawing.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -41,14 +42,26 @@ class PlacementMap:
         object.__setattr__(self, "targets_m", t)
 
     def target(self, payload_kg: float) -> np.ndarray:
-        """T(m) (3,) [m]: linear in m, clamped at the ends of the map."""
-        m = self.payload_kg
-        return np.array([np.interp(payload_kg, m, self.targets_m[:, c]) for c in range(3)])
+        """T(m) (3,) [m]: linear in m, clamped at the ends of the map (np.interp's arithmetic,
+        for the three coordinates at once)."""
+        m, T = self.payload_kg, self.targets_m
+        x = float(payload_kg)
+        if math.isnan(x):
+            return np.full(3, np.nan)
+        if x <= m[0]:
+            return T[0].copy()
+        if x >= m[-1]:
+            return T[-1].copy()
+        j = int(np.searchsorted(m, x, side="right")) - 1          # m[j] <= x < m[j + 1]
+        if x == m[j]:
+            return T[j].copy()
+        slope = (T[j + 1] - T[j]) / (m[j + 1] - m[j])
+        return slope * (x - m[j]) + T[j]
 
 
 def target_rate(b: np.ndarray, goal: np.ndarray, time_constant_s: float,
                 speed_mps: float) -> np.ndarray:
     """db/dt [m/s]: first-order lag towards ``goal`` [m] with speed limit ``speed_mps``."""
     u = (goal - b) / time_constant_s
-    speed = float(np.linalg.norm(u))
+    speed = math.sqrt(float(u.dot(u)))      # |u|, as np.linalg.norm computes it
     return u if speed <= speed_mps else u * (speed_mps / speed)

@@ -17,7 +17,7 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from types import SimpleNamespace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import pinocchio as pin
@@ -74,6 +74,28 @@ class Layout:
         self.size = k + n + 4
 
 
+class _SetPlan(NamedTuple):
+    """What one pair of contact and control sets needs at every evaluation (built once).
+
+    Attributes:
+        plant: Eq. 20-22 on the plant with the points in contact.
+        ctrl: the controller's model terms with the points it braces, or None when they are
+            the plant's (no estimator and control = contact).
+        controller: Eq. 23-25 for the braced points, or None (the free law, Eq. 31).
+        control_idx: the braced points (indices into the problem's brace points).
+        targets: their fixed targets b_k (len(control), 3) [m], or None when one is online.
+        plant_gravity, ctrl_gravity: evaluate g(q) in the plant's / the controller's terms.
+    """
+
+    plant: CoupledDynamics
+    ctrl: CoupledDynamics | None
+    controller: BracingController | None
+    control_idx: list[int]
+    targets: np.ndarray | None
+    plant_gravity: bool
+    ctrl_gravity: bool
+
+
 class ClosedLoop:
     """The closed-loop right-hand side of one problem for given contact and control sets."""
 
@@ -106,6 +128,15 @@ class ClosedLoop:
                      for k in self.layout.online}
         self._dyn: dict[tuple[int, Points], CoupledDynamics] = {}
         self._ctrl: dict[Points, BracingController] = {}
+        self._plans: dict[tuple[Points, Points], _SetPlan] = {}
+        # continuous joints: q = (cos theta, sin theta) at these coordinates (problem.py)
+        self._unbounded = bool(np.any(pr.joint_unbounded))
+        qi = np.asarray(pr.joint_q_index, dtype=int)
+        unb = np.asarray(pr.joint_unbounded, dtype=bool)
+        self._q_plain, self._theta_plain = qi[~unb], np.flatnonzero(~unb)
+        self._q_cos, self._theta_cos = qi[unb], np.flatnonzero(unb)
+        self._normal_len = np.linalg.norm(np.asarray(pr.normals, dtype=float).reshape(-1, 3),
+                                          axis=1)
         self.segment = (0.0, float(pr.t_out[-1]), pr.payload_at(0.0),
                         pr.payload_at(float(pr.t_out[-1]), left=True))
         self.sample_data = self.plant.model.createData()
@@ -148,52 +179,92 @@ class ClosedLoop:
         return b, db
 
     def q_of(self, theta: np.ndarray) -> np.ndarray:
-        return self.problem.q_of(theta) if self.problem.joint_unbounded.any() else theta
+        """Pinocchio's q (nq,) of the joint angles theta (n,) [rad] (see :mod:`bracing.problem`)."""
+        if not self._unbounded:
+            return theta
+        q = np.empty(self.problem.nq)
+        q[self._q_plain] = theta[self._theta_plain]
+        th = theta[self._theta_cos]
+        q[self._q_cos], q[self._q_cos + 1] = np.cos(th), np.sin(th)
+        return q
+
+    def plan(self, contact: Points, control: Points) -> _SetPlan:
+        """The dynamics, controller and constants of one pair of sets (cached)."""
+        key = (contact, control)
+        plan = self._plans.get(key)
+        if plan is None:
+            pr, idx = self.problem, list(control)
+            gravity = pr.free_gravity_compensation and not control
+            if pr.estimator:
+                ctrl: CoupledDynamics | None = self.dynamics(self.ctrl_arm, control)
+            else:
+                ctrl = self.dynamics(self.plant, control) if control != contact else None
+            plan = self._plans[key] = _SetPlan(
+                plant=self.dynamics(self.plant, contact), ctrl=ctrl,
+                controller=self.controller(control) if control else None, control_idx=idx,
+                targets=(None if self.layout.online else pr.brace_target_m[idx].copy()),
+                plant_gravity=gravity and not pr.estimator, ctrl_gravity=gravity)
+        return plan
 
     # ------------------------------------------------------------------------- the rates
     def derivative(self, t: float, y: np.ndarray, contact: Points, control: Points
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(dy/dt, f_n [N] of the contact points, v [V]) at (t [s], y)."""
+        out, fn, v, _ = self._evaluate(t, y, contact, control, True)
+        assert out is not None
+        return out, fn, v
+
+    def outputs(self, t: float, y: np.ndarray, contact: Points, control: Points
+                ) -> tuple[np.ndarray, np.ndarray, StateTerms]:
+        """(f_n [N] of the contact points, v [V], the plant's terms) at (t [s], y): what an
+        output sample needs, without the rates."""
+        _, fn, v, st = self._evaluate(t, y, contact, control, False)
+        return fn, v, st
+
+    def _evaluate(self, t: float, y: np.ndarray, contact: Points, control: Points, rates: bool
+                  ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, StateTerms]:
+        """The closed loop at (t [s], y): (dy/dt or None, f_n [N], v [V], plant terms)."""
+        plan = self._plans.get((contact, control)) or self.plan(contact, control)
         pr, lay = self.problem, self.layout
         theta, dq, i = y[lay.theta], y[lay.dtheta], y[lay.i]
-        q = self.q_of(theta)
+        q = self.q_of(theta) if self._unbounded else theta
         m_plant = self.payload(t)
         m_ctrl = float(y[lay.m_hat]) if pr.estimator else m_plant
-        gravity = pr.free_gravity_compensation and not control
         # the plant (Eq. 20-22) with the points in contact
         self.plant.set_payload(m_plant)
-        dyn = self.dynamics(self.plant, contact)
-        st = dyn.terms(q, dq, gravity=gravity and not pr.estimator)
+        st = plan.plant.terms(q, dq, gravity=plan.plant_gravity)
         # the controller's terms: its payload, the points it braces
-        if pr.estimator:
-            self.ctrl_arm.set_payload(m_ctrl)
-            st_c = self.dynamics(self.ctrl_arm, control).terms(q, dq, gravity=gravity)
-        elif control != contact:
-            st_c = self.dynamics(self.plant, control).terms(q, dq, gravity=gravity)
-        else:
+        if plan.ctrl is None:
             st_c = st
-        b, db = self.targets(y, m_ctrl)
-        if control:
-            tau = self.controller(control).torque(t, st_c, b[list(control)], db[list(control)])
         else:
-            tau = self.free.torque(t, st_c)
+            if pr.estimator:
+                self.ctrl_arm.set_payload(m_ctrl)
+            st_c = plan.ctrl.terms(q, dq, gravity=plan.ctrl_gravity)
+        if plan.controller is None:
+            tau = self.free.torque(t, st_c)                                # Eq. 31
+        elif plan.targets is not None:                                     # fixed braces
+            tau = plan.controller.torque(t, st_c, plan.targets)            # Eq. 23-24
+        else:
+            b, db = self.targets(y, m_ctrl)
+            idx = plan.control_idx
+            tau = plan.controller.torque(t, st_c, b[idx], db[idx])
         v = self.voltage_law.voltage(tau, dq, i)                    # Eq. 25 (or a current loop)
         tau_m = self.drive.torque(i)
-        ddq, fn = dyn.accelerations(st, tau_m)                     # Eq. 1, 20 (Painlevé)
-        out = np.empty(lay.size)
-        out[lay.theta], out[lay.dtheta] = dq, ddq
-        out[lay.i] = self.drive.current_rate(v, i, dq)              # Eq. 21
+        ddq, fn = plan.plant.accelerations(st, tau_m)              # Eq. 1, 20 (Painlevé)
+        if not rates:
+            return None, fn, v, st
+        parts = [dq, ddq, self.drive.current_rate(v, i, dq)]      # Eq. 21
         if self.observer is not None:
             bt = st.brace
-            tau_c = ((bt.Jc_T - bt.Jt_T * bt.K[None, :]) @ fn if bt is not None
+            tau_c = ((bt.Jc_T - bt.Jt_T * bt.K).dot(fn) if bt is not None
                      else np.zeros(pr.n))
             dp, dm, _ = self.observer.rates(q, dq, tau_m, tau_c, y[lay.p_hat], m_ctrl)
-            out[lay.p_hat], out[lay.m_hat] = dp, dm
-        for k in lay.online:
-            out[lay.b[k]] = db[k]
-        out[lay.energy] = v * i                                     # Eq. 29
-        out[lay.losses] = self._loss_rates(st, fn, i, dq)
-        return out, fn, v
+            parts += [dp, np.array([dm])]
+        if lay.online:
+            db = self.targets(y, m_ctrl)[1]
+            parts += [db[k] for k in lay.online]
+        parts += [v * i, self._loss_rates(st, fn, i, dq)]          # Eq. 29
+        return np.concatenate(parts), fn, v, st
 
     def _loss_rates(self, st: StateTerms, fn: np.ndarray, i: np.ndarray,
                     dq: np.ndarray) -> np.ndarray:
@@ -201,10 +272,10 @@ class ClosedLoop:
         drv = self.drive
         fric = work = 0.0
         b = st.brace
-        if b is not None:
-            fric = float(np.sum(b.K * fn * (b.slip_dir * b.rdot).sum(axis=1)))
-            work = float(np.sum(fn * b.P * b.Cdot))
-        return np.array([np.sum(drv.R * i * i), np.sum(drv.D_total * dq * dq), fric, work])
+        if b is not None:   # (sums, not dot products: the integrator's error norm sees these)
+            fric = float((b.K * fn * (b.slip_dir * b.rdot).sum(axis=1)).sum())
+            work = float((fn * b.P * b.Cdot).sum())
+        return np.array([(drv.R * i * i).sum(), (drv.D_total * dq * dq).sum(), fric, work])
 
     # ---------------------------------------------------------------- contact geometry
     def gap(self, k: int, y: np.ndarray) -> float:
@@ -212,8 +283,7 @@ class ClosedLoop:
         model, data = self.plant.model, self.sample_data
         pin.framesForwardKinematics(model, data, self.q_of(y[self.layout.theta]))
         r = data.oMf[int(self.problem.brace_fids[k])].translation
-        surf = self.constraint.surfaces[k]
-        return surf.residual(r) / float(np.linalg.norm(surf.n))
+        return self.constraint.surfaces[k].residual(r) / float(self._normal_len[k])
 
     def impact(self, t: float, y: np.ndarray, points: Points) -> np.ndarray:
         """The state after a plastic impact of the points in contact ``points``."""
@@ -263,25 +333,28 @@ class Recorder:
 
     def record(self, k: int, t: float, y: np.ndarray, contact: Points, control: Points) -> None:
         loop, lay, pr, c = self.loop, self.loop.layout, self.loop.problem, self.cols
-        _, fn, v = loop.derivative(t, y, contact, control)
-        q = loop.q_of(y[lay.theta])
-        model, data = loop.plant.model, loop.sample_data
-        pin.framesForwardKinematics(model, data, q)
+        fn, v, st = loop.outputs(t, y, contact, control)
         c["theta"][k], c["dtheta"][k], c["i"][k], c["v"][k] = (
             y[lay.theta], y[lay.dtheta], y[lay.i], v)
         if pr.braced:
             full = np.zeros(pr.p)
             full[list(contact)] = fn
             c["fn"][k] = full
-        c["hand"][k] = data.oMf[int(pr.hand_fid)].translation
+        c["hand"][k] = st.hand                      # the plant's terms hold the hand ...
         c["hand_d"][k] = loop.hand.target.position(t)[0]
         c["constraint"][k] = np.nan
-        for j, fid in enumerate(pr.brace_fids):
-            r = data.oMf[int(fid)].translation
-            c["brace"][k, j] = r
-            if j in contact:
-                surf = loop.constraint.surfaces[j]
-                c["constraint"][k, j] = surf.residual(r) / float(np.linalg.norm(surf.n))
+        if st.brace is not None and len(contact) == pr.p:   # ... and every brace point
+            c["brace"][k] = st.brace.r
+            c["constraint"][k] = st.brace.C / loop._normal_len      # C / |n| of Eq. 2
+        else:
+            model, data = loop.plant.model, loop.sample_data
+            pin.framesForwardKinematics(model, data, loop.q_of(y[lay.theta]))
+            for j, fid in enumerate(pr.brace_fids):
+                r = data.oMf[int(fid)].translation
+                c["brace"][k, j] = r
+                if j in contact:
+                    c["constraint"][k, j] = (loop.constraint.surfaces[j].residual(r)
+                                             / float(loop._normal_len[j]))
         c["energy_in"][k] = y[lay.energy]
         c["losses"][k] = y[lay.losses]
         m_plant = loop.payload(t)
