@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bracing.constraint import ForceRelation
-from bracing.dynamics import StateTerms
+from bracing.dynamics import PointTerms, StateTerms
 from bracing.errors import InvalidParameter
 
 
@@ -34,6 +34,7 @@ class CircleTarget:
     _ru: np.ndarray = field(init=False, repr=False, compare=False)
     _rv: np.ndarray = field(init=False, repr=False, compare=False)
     _w: float = field(init=False, repr=False, compare=False)
+    _xyz: tuple[tuple[float, float, float], ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.radius_m) and self.radius_m >= 0):
@@ -44,6 +45,9 @@ class CircleTarget:
         object.__setattr__(self, "_ru", self.radius_m * np.asarray(self.u, dtype=float))
         object.__setattr__(self, "_rv", self.radius_m * np.asarray(self.v, dtype=float))
         object.__setattr__(self, "_w", 2.0 * math.pi / self.period_s)
+        # (c, rho u, rho v) per coordinate, for position()
+        object.__setattr__(self, "_xyz", tuple(zip(self._c.tolist(), self._ru.tolist(),
+                                                   self._rv.tolist(), strict=True)))
 
     @classmethod
     def from_vectors(cls, center: np.ndarray, rho_u: np.ndarray, rho_v: np.ndarray,
@@ -80,7 +84,9 @@ class CircleTarget:
         """(r_d [m], dr_d/dt [m/s]) at time t [s] (Eq. 26-27)."""
         w = self._w
         c, s = math.cos(w * t), math.sin(w * t)
-        return self._c + c * self._ru + s * self._rv, w * (c * self._rv - s * self._ru)
+        # per coordinate in floats: numpy's operations on the (3,) vectors, one by one
+        return (np.array([x + c * u + s * v for x, u, v in self._xyz]),
+                np.array([w * (c * v - s * u) for _, u, v in self._xyz]))
 
     def points(self, count: int = 96) -> np.ndarray:
         """``count`` points around the circle (count, 3) [m]."""
@@ -101,7 +107,7 @@ class HandTask:
         self.Kp = np.asarray(Kp, dtype=float).reshape(3, 3)
         self.Kd = np.asarray(Kd, dtype=float).reshape(3, 3)
 
-    def torque(self, t: float, st: StateTerms) -> np.ndarray:
+    def torque(self, t: float, st: StateTerms | PointTerms) -> np.ndarray:
         """The hand term of Eq. 24 (and Eq. 31) [N·m] at time t [s]."""
         rd, drd = self.target.position(t)
         force = self.Kp.dot(rd - st.hand) + self.Kd.dot(drd - st.hand_vel)
@@ -180,6 +186,7 @@ class BracingController:
         self.brace_Kp = np.asarray(brace_Kp, dtype=float).reshape(-1, 3, 3)
         self.brace_Kd = np.asarray(brace_Kd, dtype=float).reshape(-1, 3, 3)
         self._no_rates = np.zeros((len(self.brace_Kp), 3))
+        self._fnd0 = float(self.fn_desired[0]) if len(self.fn_desired) == 1 else math.nan
         self.Kv = np.asarray(Kv, dtype=float)
         self.saturation = saturation
 
@@ -205,6 +212,27 @@ class BracingController:
         tau = bracing_torque(rel, b.Cq, self.fn_desired, p, self.weighted)
         return tau if self.saturation is None else self.saturation.torque(tau)
 
+    def point_torque(self, t: float, st: PointTerms, target: np.ndarray,
+                     target_rate: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`torque` for one braced point (p = 1) on :meth:`CoupledDynamics.point_terms`,
+        the same arithmetic (Eq. 23-24) with the scalars of Eq. 1 as floats.
+
+        Args:
+            t: time [s].  st: the controller's model terms.
+            target, target_rate: b (3,) [m] and its rate (3,) [m/s] (None: fixed).
+        """
+        rel, b = st.relation, st.brace
+        assert rel is not None and b is not None
+        rate = self._no_rates[0] if target_rate is None else target_rate
+        p = self.hand.torque(t, st) + b.J.T.dot(self.brace_Kp[0].dot(target - b.r)
+                                                + self.brace_Kd[0].dot(rate - b.rdot))  # Eq. 24
+        rhs = rel.a - rel.A * self._fnd0 - float(rel.B.dot(p))         # a - A f_nd - B p
+        if self.weighted:
+            tau = b.Cq * (rhs / rel.Mc) + p                            # C_q^T M_c^-1 (...) + p
+        else:
+            tau = rel.B / float(rel.B.dot(rel.B)) * rhs + p            # B^+ (...) + p, Eq. 23
+        return tau if self.saturation is None else self.saturation.torque(tau)
+
     def voltage(self, t: float, st: StateTerms, targets: np.ndarray,
                 target_rates: np.ndarray | None = None) -> np.ndarray:
         """v of Eq. 25 [V]."""
@@ -224,7 +252,7 @@ class FreeController:
         self.gravity_compensation = bool(gravity_compensation)
         self.saturation = saturation
 
-    def torque(self, t: float, st: StateTerms) -> np.ndarray:
+    def torque(self, t: float, st: StateTerms | PointTerms) -> np.ndarray:
         tau = self.hand.torque(t, st)
         if self.gravity_compensation:
             assert st.g is not None, "evaluate the terms with gravity=True"

@@ -19,19 +19,22 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from bracing.constraint import BraceConstraint, ConstraintTerms, ForceRelation, force_relation
+from bracing.constraint import (
+    BraceConstraint,
+    ConstraintTerms,
+    ForceRelation,
+    PointConstraint,
+    PointRelation,
+    force_relation,
+    point_relation,
+)
 from bracing.errors import InvalidParameter
 from bracing.model import LWA, RobotModel
 from bracing.motor import DriveParameters
 
 #: f_n of a free arm (no brace point in contact) [N]
-_NO_FORCE = np.zeros(0)
-_NO_FORCE.flags.writeable = False
-
-
-def _stacked(arrays: list[np.ndarray]) -> np.ndarray:
-    """The per-point arrays one after the other (the one array itself for one point)."""
-    return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+NO_FORCE = np.zeros(0)
+NO_FORCE.flags.writeable = False
 
 
 class PainleveStop(Exception):
@@ -64,6 +67,29 @@ class StateTerms(NamedTuple):
     brace: ConstraintTerms | None
     relation: ForceRelation | None
     g: np.ndarray | None = None
+
+
+class PointTerms(NamedTuple):
+    """:class:`StateTerms` of an arm with at most one brace point, for the right-hand side of
+    the Python engine: its scalars are floats, and ``Minv``, ``bias`` and ``g`` may be views
+    into the dynamics' Pinocchio Data (valid until its next evaluation).
+
+    Attributes:
+        Minv: (M + J_m)^-1 (n, n).  bias: (D + D_m) dq + h + g (n,) [N·m].
+        hand, hand_vel: (3,) [m], [m/s].  J_hand: (3, n) [m/rad].
+        brace: the point's terms (Eq. 2-13), None for a free arm.
+        relation: its A, a, B (Eq. 15-19), None for a free arm.
+        g: g(q) (n,) [N·m] when asked for.
+    """
+
+    Minv: np.ndarray
+    bias: np.ndarray
+    hand: np.ndarray
+    hand_vel: np.ndarray
+    J_hand: np.ndarray
+    brace: PointConstraint | None
+    relation: PointRelation | None
+    g: np.ndarray | None
 
 
 class CoupledDynamics:
@@ -135,10 +161,9 @@ class CoupledDynamics:
         if use_brace:
             assert self.constraint is not None
             fids = self.constraint.frame_ids
-            # the brace points stacked (3p rows), as BraceConstraint.terms reads them
-            r = _stacked([pin.updateFramePlacement(model, data, f).translation for f in fids])
-            J = _stacked([pin.getFrameJacobian(model, data, f, LWA)[:3] for f in fids])
-            acc = _stacked([pin.getFrameClassicalAcceleration(model, data, f, LWA).linear
+            r = np.array([pin.updateFramePlacement(model, data, f).translation for f in fids])
+            J = np.array([pin.getFrameJacobian(model, data, f, LWA)[:3] for f in fids])
+            acc = np.array([pin.getFrameClassicalAcceleration(model, data, f, LWA).linear
                             for f in fids])
             brace = self.constraint.terms(r, J, acc, dq)
             stab = self._two_alpha * brace.Cdot + self.beta2 * brace.C
@@ -147,6 +172,44 @@ class CoupledDynamics:
         return StateTerms(Mbar=Mbar, Minv=Minv, nle=nle, bias=bias, hand=hand,
                           hand_vel=J_hand.dot(dq), J_hand=J_hand, brace=brace,
                           relation=relation, g=g)
+
+    def point_terms(self, q: np.ndarray, dq: np.ndarray, gravity: bool = False) -> PointTerms:
+        """:meth:`terms` of a dynamics with at most one brace point, the same arithmetic
+        (bit for bit) with fewer array operations: the one point's scalars are floats.
+
+        Args:
+            q: Pinocchio's configuration.  dq: joint rates [rad/s].
+            gravity: also evaluate g(q) [N·m].
+        """
+        model, data = self.model, self.data
+        pin.computeAllTerms(model, data, q, dq)     # M + J_m, h + g, Jacobians, drift (Eq. 12)
+        bias = data.nle + self._D_total * dq
+        Minv = pin.computeMinverse(model, data, q)
+        hid = self.robot.hand_fid
+        hand = pin.updateFramePlacement(model, data, hid).translation
+        J_hand = pin.getFrameJacobian(model, data, hid, LWA)[:3]
+        brace = relation = None
+        if self.constraint is not None:
+            f = self.constraint.frame_ids[0]
+            brace = self.constraint.point_terms(
+                pin.updateFramePlacement(model, data, f).translation,
+                pin.getFrameJacobian(model, data, f, LWA)[:3],
+                pin.getFrameClassicalAcceleration(model, data, f, LWA).linear, dq)
+            stab = self._two_alpha * brace.Cdot + self.beta2 * brace.C     # Baumgarte
+            relation = point_relation(brace, Minv, bias, stab)
+        g = pin.computeGeneralizedGravity(model, data, q) if gravity else None
+        return PointTerms(Minv, bias, hand, J_hand.dot(dq), J_hand, brace, relation, g)
+
+    def point_accelerations(self, st: PointTerms, tau: np.ndarray) -> tuple[np.ndarray, float]:
+        """:meth:`accelerations` of :meth:`point_terms`: (ddq [rad/s^2], f_n [N], 0.0 for a free
+        arm) for joint torques tau [N·m], with the Painlevé check (Eq. 1, 20)."""
+        rel, b = st.relation, st.brace
+        if rel is None or b is None:
+            return st.Minv.dot(tau - st.bias), 0.0
+        self.check_margin(rel.A, rel.Mc * b.P)
+        fn = rel.force(tau)                                                      # Eq. 1
+        ddq = st.Minv.dot(tau - st.bias + (b.Jc_T - b.Jt_T * b.K) * fn)          # Eq. 20
+        return ddq, fn
 
     def check_painleve(self, st: StateTerms) -> None:
         """Raise :class:`PainleveStop` when friction drives A (Eq. 19) to zero or below."""
@@ -168,7 +231,7 @@ class CoupledDynamics:
         """ddq [rad/s^2] and f_n [N] for joint torques tau [N·m] (the mechanical rows of Eq. 22)."""
         tau = np.asarray(tau, dtype=float)
         if st.relation is None or st.brace is None:
-            return st.Minv.dot(tau - st.bias), _NO_FORCE
+            return st.Minv.dot(tau - st.bias), NO_FORCE
         self.check_painleve(st)
         fn = st.relation.force(tau)                                              # Eq. 1
         b = st.brace

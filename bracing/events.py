@@ -133,7 +133,7 @@ class ContactEvents:
         """
         p = self._p
         fn_end = self.last_fn                     # f_n at (t, y): the step's last stage
-        if len(self.contact) == p and (p == 0 or fn_end.min() >= 0.0):
+        if len(self.contact) == p and all(f >= 0.0 for f in fn_end.tolist()):
             self._window = (t, y)
             return None                           # the usual case: every point stays down
         ta, ya = self._window

@@ -9,6 +9,7 @@ reached. A step size that collapses below ``min_step`` is reported as divergence
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -35,6 +36,8 @@ _D = np.array([-12715105075 / 11282082432, 0.0, 87487479700 / 32700410799,
 #: 5th minus embedded 4th order weights: the local error estimate
 _E = _B - np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100,
                     1 / 40])
+#: the rows of _A up to the diagonal, contiguous (a stage's increment is one product with them)
+_A_ROWS = tuple(np.ascontiguousarray(_A[_s, :_s]) for _s in range(7))
 
 
 class StepCollapse(Exception):
@@ -104,12 +107,13 @@ def dopri5(
         h_try = t_final - t if last else h
         K[0] = k1
         for s in range(1, 7):
-            K[s] = f(t + _C[s] * h_try, y + h_try * (_A[s, :s] @ K[:s]))
+            K[s] = f(t + _C[s] * h_try, y + h_try * _A_ROWS[s].dot(K[:s]))
         st.evaluations += 6
-        y_new = y + h_try * (_A[6, :6] @ K[:6])   # the stage-7 point is the 5th-order solution
+        y_new = y + h_try * _A_ROWS[6].dot(K[:6])   # the stage-7 point is the 5th-order solution
         scale = atol_v + rtol * np.maximum(np.abs(y), np.abs(y_new))
-        err = float(np.sqrt(np.mean((h_try * (_E @ K) / scale) ** 2)))
-        if not np.isfinite(err):
+        z = h_try * _E.dot(K) / scale
+        err = math.sqrt(float((z * z).sum()) / z.size)          # the RMS norm (np.mean's sum)
+        if not math.isfinite(err):
             err = 1e10
         if err <= 1.0:
             t_new = t_final if last else t + h_try
@@ -118,7 +122,7 @@ def dopri5(
                 ydiff = y_new - y
                 bspl = h_try * K[0] - ydiff
                 r4 = ydiff - h_try * K[6] - bspl
-                r5 = h_try * (_D @ K)
+                r5 = h_try * _D.dot(K)
                 while nxt < len(t_out) and t_out[nxt] <= t_new + eps:
                     th = (float(t_out[nxt]) - t) / h_try
                     th1 = 1.0 - th

@@ -24,7 +24,7 @@ import pinocchio as pin
 
 from bracing.constraint import BraceConstraint, PlaneSurface
 from bracing.control import BracingController, CircleTarget, FreeController, HandTask, Saturation
-from bracing.dynamics import CoupledDynamics, PainleveStop, StateTerms
+from bracing.dynamics import NO_FORCE, CoupledDynamics, PainleveStop, PointTerms, StateTerms
 from bracing.estimator import ObserverGains, PayloadObserver
 from bracing.events import ContactEvents, LiftOffStop
 from bracing.integrate import IntegratorStats, StepCollapse
@@ -85,6 +85,8 @@ class _SetPlan(NamedTuple):
         control_idx: the braced points (indices into the problem's brace points).
         targets: their fixed targets b_k (len(control), 3) [m], or None when one is online.
         plant_gravity, ctrl_gravity: evaluate g(q) in the plant's / the controller's terms.
+        point: at most one point in each set: the p = 1 specialisations of the dynamics and
+            the controller (``point_terms``, ``point_torque``; the same arithmetic).
     """
 
     plant: CoupledDynamics
@@ -94,6 +96,7 @@ class _SetPlan(NamedTuple):
     targets: np.ndarray | None
     plant_gravity: bool
     ctrl_gravity: bool
+    point: bool
 
 
 class ClosedLoop:
@@ -135,8 +138,7 @@ class ClosedLoop:
         unb = np.asarray(pr.joint_unbounded, dtype=bool)
         self._q_plain, self._theta_plain = qi[~unb], np.flatnonzero(~unb)
         self._q_cos, self._theta_cos = qi[unb], np.flatnonzero(unb)
-        self._normal_len = np.linalg.norm(np.asarray(pr.normals, dtype=float).reshape(-1, 3),
-                                          axis=1)
+        self._normal_len = [float(np.linalg.norm(s.n)) for s in self.constraint.surfaces]
         self.segment = (0.0, float(pr.t_out[-1]), pr.payload_at(0.0),
                         pr.payload_at(float(pr.t_out[-1]), left=True))
         self.sample_data = self.plant.model.createData()
@@ -203,7 +205,8 @@ class ClosedLoop:
                 plant=self.dynamics(self.plant, contact), ctrl=ctrl,
                 controller=self.controller(control) if control else None, control_idx=idx,
                 targets=(None if self.layout.online else pr.brace_target_m[idx].copy()),
-                plant_gravity=gravity and not pr.estimator, ctrl_gravity=gravity)
+                plant_gravity=gravity and not pr.estimator, ctrl_gravity=gravity,
+                point=len(contact) <= 1 and len(control) <= 1)
         return plan
 
     # ------------------------------------------------------------------------- the rates
@@ -215,16 +218,18 @@ class ClosedLoop:
         return out, fn, v
 
     def outputs(self, t: float, y: np.ndarray, contact: Points, control: Points
-                ) -> tuple[np.ndarray, np.ndarray, StateTerms]:
+                ) -> tuple[np.ndarray, np.ndarray, StateTerms | PointTerms]:
         """(f_n [N] of the contact points, v [V], the plant's terms) at (t [s], y): what an
         output sample needs, without the rates."""
         _, fn, v, st = self._evaluate(t, y, contact, control, False)
         return fn, v, st
 
     def _evaluate(self, t: float, y: np.ndarray, contact: Points, control: Points, rates: bool
-                  ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, StateTerms]:
+                  ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, StateTerms | PointTerms]:
         """The closed loop at (t [s], y): (dy/dt or None, f_n [N], v [V], plant terms)."""
         plan = self._plans.get((contact, control)) or self.plan(contact, control)
+        if plan.point:
+            return self._evaluate_point(plan, t, y, rates)
         pr, lay = self.problem, self.layout
         theta, dq, i = y[lay.theta], y[lay.dtheta], y[lay.i]
         q = self.q_of(theta) if self._unbounded else theta
@@ -266,6 +271,58 @@ class ClosedLoop:
         parts += [v * i, self._loss_rates(st, fn, i, dq)]          # Eq. 29
         return np.concatenate(parts), fn, v, st
 
+    def _evaluate_point(self, plan: _SetPlan, t: float, y: np.ndarray, rates: bool
+                        ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, PointTerms]:
+        """:meth:`_evaluate` for sets of at most one point each, on the p = 1 specialisations
+        (``CoupledDynamics.point_terms``, ``BracingController.point_torque``): the same
+        arithmetic, operation for operation, so the same numbers bit for bit."""
+        pr, lay = self.problem, self.layout
+        theta, dq, i = y[lay.theta], y[lay.dtheta], y[lay.i]
+        q = self.q_of(theta) if self._unbounded else theta
+        m_plant = self.payload(t)
+        m_ctrl = float(y[lay.m_hat]) if pr.estimator else m_plant
+        self.plant.set_payload(m_plant)                             # the plant, Eq. 20-22
+        st = plan.plant.point_terms(q, dq, plan.plant_gravity)
+        if plan.ctrl is None:                                      # the controller's terms
+            st_c = st
+        else:
+            if pr.estimator:
+                self.ctrl_arm.set_payload(m_ctrl)
+            st_c = plan.ctrl.point_terms(q, dq, plan.ctrl_gravity)
+        if plan.controller is None:
+            tau = self.free.torque(t, st_c)                                # Eq. 31
+        elif plan.targets is not None:                                     # a fixed brace
+            tau = plan.controller.point_torque(t, st_c, plan.targets[0])   # Eq. 23-24
+        else:
+            b, db = self.targets(y, m_ctrl)
+            k = plan.control_idx[0]
+            tau = plan.controller.point_torque(t, st_c, b[k], db[k])
+        v = self.voltage_law.voltage(tau, dq, i)                    # Eq. 25 (or a current loop)
+        tau_m = self.drive.torque(i)
+        ddq, f = plan.plant.point_accelerations(st, tau_m)         # Eq. 1, 20 (Painlevé)
+        bt = st.brace
+        fn = NO_FORCE if bt is None else np.array([f])
+        if not rates:
+            return None, fn, v, st
+        parts = [dq, ddq, self.drive.current_rate(v, i, dq)]      # Eq. 21
+        if self.observer is not None:
+            tau_c = (bt.Jc_T - bt.Jt_T * bt.K) * f if bt is not None else np.zeros(pr.n)
+            dp, dm, _ = self.observer.rates(q, dq, tau_m, tau_c, y[lay.p_hat], m_ctrl)
+            parts += [dp, np.array([dm])]
+        if lay.online:
+            db = self.targets(y, m_ctrl)[1]
+            parts += [db[k] for k in lay.online]
+        fric = work = 0.0
+        if bt is not None:              # friction loss and normal-force work [W]
+            s0, s1, s2 = bt.slip_dir
+            v0, v1, v2 = bt.rdot.tolist()
+            fric = bt.K * f * (s0 * v0 + s1 * v1 + s2 * v2)
+            work = f * bt.P * bt.Cdot
+        drv = self.drive
+        parts += [v * i, np.array([(drv.R * i * i).sum(), (drv.D_total * dq * dq).sum(), fric,
+                                   work])]                          # Eq. 29
+        return np.concatenate(parts), fn, v, st
+
     def _loss_rates(self, st: StateTerms, fn: np.ndarray, i: np.ndarray,
                     dq: np.ndarray) -> np.ndarray:
         """R i^2, (D + D_m) dq^2, friction loss and normal-force work [W]."""
@@ -283,7 +340,7 @@ class ClosedLoop:
         model, data = self.plant.model, self.sample_data
         pin.framesForwardKinematics(model, data, self.q_of(y[self.layout.theta]))
         r = data.oMf[int(self.problem.brace_fids[k])].translation
-        return self.constraint.surfaces[k].residual(r) / float(self._normal_len[k])
+        return self.constraint.surfaces[k].residual(r) / self._normal_len[k]
 
     def impact(self, t: float, y: np.ndarray, points: Points) -> np.ndarray:
         """The state after a plastic impact of the points in contact ``points``."""
@@ -343,18 +400,19 @@ class Recorder:
         c["hand"][k] = st.hand                      # the plant's terms hold the hand ...
         c["hand_d"][k] = loop.hand.target.position(t)[0]
         c["constraint"][k] = np.nan
-        if st.brace is not None and len(contact) == pr.p:   # ... and every brace point
-            c["brace"][k] = st.brace.r
-            c["constraint"][k] = st.brace.C / loop._normal_len      # C / |n| of Eq. 2
+        if pr.p == 0:
+            points = np.zeros((0, 3))
+        elif st.brace is not None and len(contact) == pr.p:   # ... and every brace point
+            points = np.reshape(st.brace.r, (pr.p, 3))
         else:
             model, data = loop.plant.model, loop.sample_data
             pin.framesForwardKinematics(model, data, loop.q_of(y[lay.theta]))
-            for j, fid in enumerate(pr.brace_fids):
-                r = data.oMf[int(fid)].translation
-                c["brace"][k, j] = r
-                if j in contact:
-                    c["constraint"][k, j] = (loop.constraint.surfaces[j].residual(r)
-                                             / float(loop._normal_len[j]))
+            points = np.array([data.oMf[int(fid)].translation
+                               for fid in pr.brace_fids]).reshape(pr.p, 3)
+        c["brace"][k] = points
+        for j in contact:                                   # C / |n| of Eq. 2
+            c["constraint"][k, j] = (loop.constraint.surfaces[j].residual(points[j])
+                                     / loop._normal_len[j])
         c["energy_in"][k] = y[lay.energy]
         c["losses"][k] = y[lay.losses]
         m_plant = loop.payload(t)
