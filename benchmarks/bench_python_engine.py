@@ -4,13 +4,15 @@ The baseline is the Python engine of an earlier commit (``--baseline``, default 
 engine before its speed-up), unpacked from git into a temporary folder; the current one is this
 checkout's. Each round runs every scenario once in a fresh subprocess per engine, the two engines
 alternating, so that both see the same load of a noisy machine. Printed per scenario: wall time of
-``bracing.engines.python.run`` (min and median over the rounds), steps, right-hand-side
-evaluations, µs per evaluation (the output samples' evaluations included in the wall time), the
-speed-up of the medians, and whether the samples (t, theta, dtheta, i, v, f_n, energies) are the
-same bit for bit (else the largest difference relative to each quantity's largest magnitude).
-The issue's target: at least 3x on fig4_braced and ur5_table_braced, the same samples.
+``bracing.engines.python.run`` (min and median over the rounds), the process's CPU time (median;
+steadier than the wall time when other processes share the cores), steps, right-hand-side
+evaluations, µs per evaluation (wall median; the output samples' evaluations included), the
+speed-ups (wall medians, wall minima, CPU medians), and whether the samples (t, theta, dtheta, i,
+v, f_n, energies) are the same bit for bit (else the largest difference relative to each
+quantity's largest magnitude). The issue's target: at least 3x on fig4_braced and
+ur5_table_braced, the same samples.
 
-Run: ``.venv/bin/python benchmarks/bench_python_engine.py [--rounds 3] [--scenarios a,b]
+Run: ``.venv/bin/python benchmarks/bench_python_engine.py [--rounds 5] [--scenarios a,b]
 [--baseline COMMIT]``
 """
 
@@ -46,14 +48,14 @@ from bracing.simulation import Simulation
 out = {}
 for name in sys.argv[1].split(","):
     problem = Simulation(load_scenario(name)).problem()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     s = engine.run(problem)
-    wall = time.perf_counter() - t0
-    np.savez(f"{sys.argv[2]}/{name}.npz", **{f: getattr(s, f) for f in %r})
-    out[name] = dict(wall=wall, steps=s.steps, rejected=s.rejected, evals=s.evaluations,
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    np.savez(f"{sys.argv[2]}/{name}.npz", **{f: getattr(s, f) for f in sys.argv[4].split(",")})
+    out[name] = dict(wall=wall, cpu=cpu, steps=s.steps, rejected=s.rejected, evals=s.evaluations,
                      samples=len(s.t), engine_file=engine.__file__)
 print(json.dumps(out))
-""" % (FIELDS,)
+"""
 
 
 def unpack(commit: str, folder: Path) -> str | None:
@@ -71,7 +73,8 @@ def run_once(which: str, root: Path, names: list[str], out: Path) -> dict[str, A
     env = {"PATH": "/usr/bin:/bin", "BRACING_ENGINE": "python"}
     if which == "baseline":
         env["PYTHONPATH"] = str(root)
-    proc = subprocess.run([sys.executable, "-c", _CHILD, ",".join(names), str(out), which],
+    proc = subprocess.run([sys.executable, "-c", _CHILD, ",".join(names), str(out), which,
+                           ",".join(FIELDS)],
                           cwd=root, capture_output=True, text=True, env=env)
     if proc.returncode:
         raise RuntimeError(f"the {which} run failed: {proc.stderr.strip()[-400:]}")
@@ -97,7 +100,7 @@ def compare(a: Path, b: Path) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--scenarios", default=",".join(SCENARIOS))
     ap.add_argument("--baseline", default=BASELINE)
     args = ap.parse_args()
@@ -116,18 +119,22 @@ def main() -> None:
                 runs[which].append(run_once(which, root, names, out))
         print(f"Python engine, baseline {args.baseline} vs this checkout; {args.rounds} rounds, "
               "engines alternating")
-        print(f"  {'scenario':18s} {'engine':9s} {'min [s]':>8s} {'med [s]':>8s} {'steps':>6s} "
-              f"{'evals':>7s} {'µs/eval':>8s}  speed-up")
+        print(f"  {'scenario':18s} {'engine':9s} {'min [s]':>8s} {'med [s]':>8s} "
+              f"{'cpu [s]':>8s} {'steps':>6s} {'evals':>7s} {'µs/eval':>8s}  speed-up (wall "
+              "median, min; cpu median)")
         for name in names:
-            med = {}
+            med, low, cpu = {}, {}, {}
             for which in ("baseline", "current"):
                 rows = [r[name] for r in runs[which]]
                 walls = [r["wall"] for r in rows]
-                med[which] = statistics.median(walls)
+                med[which], low[which] = statistics.median(walls), min(walls)
+                cpu[which] = statistics.median(r["cpu"] for r in rows)
                 last = rows[-1]
-                speed = (f"{med['baseline'] / med[which]:6.2f}x" if which == "current" else "")
-                print(f"  {name:18s} {which:9s} {min(walls):8.2f} {med[which]:8.2f} "
-                      f"{last['steps']:6d} {last['evals']:7d} "
+                speed = "" if which == "baseline" else (
+                    f"{med['baseline'] / med[which]:5.2f}x {low['baseline'] / low[which]:5.2f}x "
+                    f"{cpu['baseline'] / cpu[which]:5.2f}x")
+                print(f"  {name:18s} {which:9s} {low[which]:8.2f} {med[which]:8.2f} "
+                      f"{cpu[which]:8.2f} {last['steps']:6d} {last['evals']:7d} "
                       f"{med[which] / last['evals'] * 1e6:8.1f}  {speed}")
             same = compare(Path(tmp) / f"current-{args.rounds - 1}" / f"{name}.npz",
                            Path(tmp) / f"baseline-{args.rounds - 1}" / f"{name}.npz")

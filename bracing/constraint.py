@@ -194,8 +194,9 @@ class BraceConstraint:
         scale = math.sqrt(slip * slip + self.width2)                # regularised Eq. 6
         slip_dir = (t0 / scale, t1 / scale, t2 / scale)
         Jt_T = np.array(slip_dir).dot(J)                            # Eq. 6, 8 (n,)
-        return PointConstraint(r, J, rdot, C, Cdot, Cq, Cq * self._P0, Jt_T, drift, slip,
-                               slip_dir, self._P0, self._K0)       # Jc: Eq. 5, 7
+        Jc_T = Cq if self._P0 == 1.0 else Cq * self._P0            # Eq. 5, 7 (x 1 is exact)
+        return PointConstraint(r, J, rdot, C, Cdot, Cq, Jc_T, Jt_T, drift, slip, slip_dir,
+                               self._P0, self._K0)
 
 
 class PointConstraint(NamedTuple):

@@ -88,6 +88,16 @@ class CircleTarget:
         return (np.array([x + c * u + s * v for x, u, v in self._xyz]),
                 np.array([w * (c * v - s * u) for _, u, v in self._xyz]))
 
+    def errors(self, t: float, r: np.ndarray, rdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d - r [m], dr_d/dt - rdot [m/s]) at time t [s] for a point at r (3,) [m] moving at
+        rdot (3,) [m/s]: the tracking errors of Eq. 24 and 31 (:meth:`position`'s arithmetic)."""
+        w = self._w
+        c, s = math.cos(w * t), math.sin(w * t)
+        return (np.array([x + c * u + s * v - p for (x, u, v), p in
+                          zip(self._xyz, r.tolist(), strict=True)]),
+                np.array([w * (c * v - s * u) - p for (_, u, v), p in
+                          zip(self._xyz, rdot.tolist(), strict=True)]))
+
     def points(self, count: int = 96) -> np.ndarray:
         """``count`` points around the circle (count, 3) [m]."""
         phi = np.linspace(0.0, 2.0 * np.pi, count, endpoint=False)
@@ -109,9 +119,8 @@ class HandTask:
 
     def torque(self, t: float, st: StateTerms | PointTerms) -> np.ndarray:
         """The hand term of Eq. 24 (and Eq. 31) [N·m] at time t [s]."""
-        rd, drd = self.target.position(t)
-        force = self.Kp.dot(rd - st.hand) + self.Kd.dot(drd - st.hand_vel)
-        return st.J_hand.T.dot(force)
+        err, rate = self.target.errors(t, st.hand, st.hand_vel)
+        return st.J_hand.T.dot(self.Kp.dot(err) + self.Kd.dot(rate))
 
 
 @dataclass(frozen=True)
@@ -187,6 +196,9 @@ class BracingController:
         self.brace_Kd = np.asarray(brace_Kd, dtype=float).reshape(-1, 3, 3)
         self._no_rates = np.zeros((len(self.brace_Kp), 3))
         self._fnd0 = float(self.fn_desired[0]) if len(self.fn_desired) == 1 else math.nan
+        # point_torque's K_p, K_d of its point and the rate of a fixed target
+        self._point_gains = ((self.brace_Kp[0], self.brace_Kd[0], self._no_rates[0])
+                             if len(self.brace_Kp) == 1 else ())
         self.Kv = np.asarray(Kv, dtype=float)
         self.saturation = saturation
 
@@ -223,9 +235,10 @@ class BracingController:
         """
         rel, b = st.relation, st.brace
         assert rel is not None and b is not None
-        rate = self._no_rates[0] if target_rate is None else target_rate
-        p = self.hand.torque(t, st) + b.J.T.dot(self.brace_Kp[0].dot(target - b.r)
-                                                + self.brace_Kd[0].dot(rate - b.rdot))  # Eq. 24
+        Kp, Kd, rate = self._point_gains if target_rate is None else (
+            *self._point_gains[:2], target_rate)
+        p = self.hand.torque(t, st) + b.J.T.dot(Kp.dot(target - b.r)
+                                                + Kd.dot(rate - b.rdot))  # Eq. 24
         rhs = rel.a - rel.A * self._fnd0 - float(rel.B.dot(p))         # a - A f_nd - B p
         if self.weighted:
             tau = b.Cq * (rhs / rel.Mc) + p                            # C_q^T M_c^-1 (...) + p

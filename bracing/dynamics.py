@@ -132,6 +132,7 @@ class CoupledDynamics:
         self.painleve_ratio = float(painleve_ratio)
         self.model.armature = drive.Jm.copy()  # crba and aba then give M + J_m (Eq. 20)
         self._D_total = drive.D_total
+        self._hand_fid = int(robot.hand_fid)
         self._two_alpha = self.alpha * 2.0
 
     @property
@@ -181,17 +182,17 @@ class CoupledDynamics:
             q: Pinocchio's configuration.  dq: joint rates [rad/s].
             gravity: also evaluate g(q) [N·m].
         """
-        model, data = self.model, self.data
+        model, data, hid = self.model, self.data, self._hand_fid
         pin.computeAllTerms(model, data, q, dq)     # M + J_m, h + g, Jacobians, drift (Eq. 12)
         bias = data.nle + self._D_total * dq
         Minv = pin.computeMinverse(model, data, q)
-        hid = self.robot.hand_fid
         hand = pin.updateFramePlacement(model, data, hid).translation
         J_hand = pin.getFrameJacobian(model, data, hid, LWA)[:3]
         brace = relation = None
-        if self.constraint is not None:
-            f = self.constraint.frame_ids[0]
-            brace = self.constraint.point_terms(
+        cons = self.constraint
+        if cons is not None:
+            f = cons.frame_ids[0]
+            brace = cons.point_terms(
                 pin.updateFramePlacement(model, data, f).translation,
                 pin.getFrameJacobian(model, data, f, LWA)[:3],
                 pin.getFrameClassicalAcceleration(model, data, f, LWA).linear, dq)
@@ -203,13 +204,21 @@ class CoupledDynamics:
     def point_accelerations(self, st: PointTerms, tau: np.ndarray) -> tuple[np.ndarray, float]:
         """:meth:`accelerations` of :meth:`point_terms`: (ddq [rad/s^2], f_n [N], 0.0 for a free
         arm) for joint torques tau [N·m], with the Painlevé check (Eq. 1, 20)."""
-        rel, b = st.relation, st.brace
-        if rel is None or b is None:
+        b = st.brace
+        if b is None:
             return st.Minv.dot(tau - st.bias), 0.0
-        self.check_margin(rel.A, rel.Mc * b.P)
-        fn = rel.force(tau)                                                      # Eq. 1
+        fn = self.point_force(st, tau)                                           # Eq. 1
         ddq = st.Minv.dot(tau - st.bias + (b.Jc_T - b.Jt_T * b.K) * fn)          # Eq. 20
         return ddq, fn
+
+    def point_force(self, st: PointTerms, tau: np.ndarray) -> float:
+        """f_n [N] of Eq. 1 (0.0 for a free arm) on :meth:`point_terms` for joint torques tau
+        [N·m], after the Painlevé check."""
+        rel, b = st.relation, st.brace
+        if rel is None or b is None:
+            return 0.0
+        self.check_margin(rel.A, rel.Mc * b.P)
+        return rel.force(tau)
 
     def check_painleve(self, st: StateTerms) -> None:
         """Raise :class:`PainleveStop` when friction drives A (Eq. 19) to zero or below."""

@@ -107,9 +107,10 @@ def dopri5(
         h_try = t_final - t if last else h
         K[0] = k1
         for s in range(1, 7):
-            K[s] = f(t + _C[s] * h_try, y + h_try * _A_ROWS[s].dot(K[:s]))
+            y_stage = y + h_try * _A_ROWS[s].dot(K[:s])
+            K[s] = f(t + _C[s] * h_try, y_stage)
         st.evaluations += 6
-        y_new = y + h_try * _A_ROWS[6].dot(K[:6])   # the stage-7 point is the 5th-order solution
+        y_new = y_stage                           # the stage-7 point is the 5th-order solution
         scale = atol_v + rtol * np.maximum(np.abs(y), np.abs(y_new))
         z = h_try * _E.dot(K) / scale
         err = math.sqrt(float((z * z).sum()) / z.size)          # the RMS norm (np.mean's sum)

@@ -139,6 +139,11 @@ class ClosedLoop:
         self._q_plain, self._theta_plain = qi[~unb], np.flatnonzero(~unb)
         self._q_cos, self._theta_cos = qi[unb], np.flatnonzero(unb)
         self._normal_len = [float(np.linalg.norm(s.n)) for s in self.constraint.surfaces]
+        # R, K_m, 1/L, D + D_m per joint as floats, and numpy's sum of joint-wise terms
+        self._drive_lists = tuple(np.asarray(a, dtype=float).tolist() for a in (
+            self.drive.R, self.drive.Km, self.drive.inv_L, self.drive.D_total))
+        self._joint_sum: Callable[[list[float]], float] = (
+            sum if pr.n < 8 else lambda terms: float(np.sum(terms)))
         self.segment = (0.0, float(pr.t_out[-1]), pr.payload_at(0.0),
                         pr.payload_at(float(pr.t_out[-1]), left=True))
         self.sample_data = self.plant.model.createData()
@@ -213,7 +218,9 @@ class ClosedLoop:
     def derivative(self, t: float, y: np.ndarray, contact: Points, control: Points
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(dy/dt, f_n [N] of the contact points, v [V]) at (t [s], y)."""
-        out, fn, v, _ = self._evaluate(t, y, contact, control, True)
+        plan = self._plans.get((contact, control)) or self.plan(contact, control)
+        out, fn, v, _ = (self._evaluate_point if plan.point else self._evaluate_sets)(
+            plan, t, y, True)
         assert out is not None
         return out, fn, v
 
@@ -221,15 +228,15 @@ class ClosedLoop:
                 ) -> tuple[np.ndarray, np.ndarray, StateTerms | PointTerms]:
         """(f_n [N] of the contact points, v [V], the plant's terms) at (t [s], y): what an
         output sample needs, without the rates."""
-        _, fn, v, st = self._evaluate(t, y, contact, control, False)
+        plan = self._plans.get((contact, control)) or self.plan(contact, control)
+        _, fn, v, st = (self._evaluate_point if plan.point else self._evaluate_sets)(
+            plan, t, y, False)
         return fn, v, st
 
-    def _evaluate(self, t: float, y: np.ndarray, contact: Points, control: Points, rates: bool
-                  ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, StateTerms | PointTerms]:
-        """The closed loop at (t [s], y): (dy/dt or None, f_n [N], v [V], plant terms)."""
-        plan = self._plans.get((contact, control)) or self.plan(contact, control)
-        if plan.point:
-            return self._evaluate_point(plan, t, y, rates)
+    def _evaluate_sets(self, plan: _SetPlan, t: float, y: np.ndarray, rates: bool
+                       ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, StateTerms]:
+        """The closed loop at (t [s], y) for the sets of ``plan``: (dy/dt, or None without
+        ``rates``, f_n [N], v [V], the plant's terms)."""
         pr, lay = self.problem, self.layout
         theta, dq, i = y[lay.theta], y[lay.dtheta], y[lay.i]
         q = self.q_of(theta) if self._unbounded else theta
@@ -273,7 +280,7 @@ class ClosedLoop:
 
     def _evaluate_point(self, plan: _SetPlan, t: float, y: np.ndarray, rates: bool
                         ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, PointTerms]:
-        """:meth:`_evaluate` for sets of at most one point each, on the p = 1 specialisations
+        """:meth:`_evaluate_sets` for sets of at most one point each, on the p = 1 specialisations
         (``CoupledDynamics.point_terms``, ``BracingController.point_torque``): the same
         arithmetic, operation for operation, so the same numbers bit for bit."""
         pr, lay = self.problem, self.layout
@@ -299,29 +306,38 @@ class ClosedLoop:
             tau = plan.controller.point_torque(t, st_c, b[k], db[k])
         v = self.voltage_law.voltage(tau, dq, i)                    # Eq. 25 (or a current loop)
         tau_m = self.drive.torque(i)
-        ddq, f = plan.plant.point_accelerations(st, tau_m)         # Eq. 1, 20 (Painlevé)
         bt = st.brace
+        if not rates:                                              # Eq. 1 (Painlevé)
+            f = plan.plant.point_force(st, tau_m)
+            return None, (NO_FORCE if bt is None else np.array([f])), v, st
+        ddq, f = plan.plant.point_accelerations(st, tau_m)         # Eq. 1, 20 (Painlevé)
         fn = NO_FORCE if bt is None else np.array([f])
-        if not rates:
-            return None, fn, v, st
-        parts = [dq, ddq, self.drive.current_rate(v, i, dq)]      # Eq. 21
+        # the joint-wise rest in floats (numpy's operations element by element, and its sums
+        # of fewer than 8 terms, which are left to right)
+        drv, jsum = self._drive_lists, self._joint_sum
+        il, dql, vl = i.tolist(), dq.tolist(), v.tolist()
+        out = dql + ddq.tolist()
+        out += [(vj - R * ij - Km * dj) * iL                        # Eq. 21
+                for vj, ij, dj, R, Km, iL in zip(vl, il, dql, *drv[:3], strict=True)]
         if self.observer is not None:
             tau_c = (bt.Jc_T - bt.Jt_T * bt.K) * f if bt is not None else np.zeros(pr.n)
             dp, dm, _ = self.observer.rates(q, dq, tau_m, tau_c, y[lay.p_hat], m_ctrl)
-            parts += [dp, np.array([dm])]
+            out += dp.tolist()
+            out.append(dm)
         if lay.online:
             db = self.targets(y, m_ctrl)[1]
-            parts += [db[k] for k in lay.online]
+            for k in lay.online:
+                out += db[k].tolist()
         fric = work = 0.0
         if bt is not None:              # friction loss and normal-force work [W]
             s0, s1, s2 = bt.slip_dir
             v0, v1, v2 = bt.rdot.tolist()
             fric = bt.K * f * (s0 * v0 + s1 * v1 + s2 * v2)
             work = f * bt.P * bt.Cdot
-        drv = self.drive
-        parts += [v * i, np.array([(drv.R * i * i).sum(), (drv.D_total * dq * dq).sum(), fric,
-                                   work])]                          # Eq. 29
-        return np.concatenate(parts), fn, v, st
+        out += [vj * ij for vj, ij in zip(vl, il, strict=True)]     # Eq. 29
+        out += [jsum([R * ij * ij for R, ij in zip(drv[0], il, strict=True)]),
+                jsum([D * dj * dj for D, dj in zip(drv[3], dql, strict=True)]), fric, work]
+        return np.array(out), fn, v, st
 
     def _loss_rates(self, st: StateTerms, fn: np.ndarray, i: np.ndarray,
                     dq: np.ndarray) -> np.ndarray:
@@ -369,61 +385,72 @@ class ClosedLoop:
 
 
 class Recorder:
-    """The output samples (the arrays of :class:`bracing.problem.Samples`), NaN until set."""
+    """The output samples (the arrays of :class:`bracing.problem.Samples`), NaN until set.
+
+    A sample keeps the state y itself; :meth:`columns` cuts theta, theta_dot, i, the
+    energies, the estimate and the brace targets out of the states at the end.
+    """
 
     def __init__(self, loop: ClosedLoop, progress: Callable[[float], None] | None) -> None:
         pr = loop.problem
-        N, n, p = len(pr.t_out), pr.n, pr.p
+        N, p = len(pr.t_out), pr.p
         self.loop, self.progress = loop, progress
         nan = np.nan
+        self.states = np.full((N, loop.layout.size), nan)
         self.cols: dict[str, np.ndarray] = {
-            "theta": np.full((N, n), nan), "dtheta": np.full((N, n), nan),
-            "i": np.full((N, n), nan), "v": np.full((N, n), nan),
-            "fn": np.full((N, p if pr.braced else 0), nan),
+            "v": np.full((N, pr.n), nan), "fn": np.full((N, p if pr.braced else 0), nan),
             "hand": np.full((N, 3), nan), "hand_d": np.full((N, 3), nan),
             "brace": np.full((N, p, 3), nan), "constraint": np.full((N, p), nan),
-            "energy_in": np.full((N, n), nan), "losses": np.full((N, 4), nan),
-            "payload_kg": np.full(N, nan), "payload_est_kg": np.full(N, nan),
-            "brace_target": np.full((N, p, 3), nan),
+            "payload_kg": np.full(N, nan),
         }
+        self.recorded = np.zeros(N, dtype=bool)
         self.reached = 0
 
     def record(self, k: int, t: float, y: np.ndarray, contact: Points, control: Points) -> None:
-        loop, lay, pr, c = self.loop, self.loop.layout, self.loop.problem, self.cols
+        loop, pr, c = self.loop, self.loop.problem, self.cols
         fn, v, st = loop.outputs(t, y, contact, control)
-        c["theta"][k], c["dtheta"][k], c["i"][k], c["v"][k] = (
-            y[lay.theta], y[lay.dtheta], y[lay.i], v)
+        self.states[k] = y
+        self.recorded[k] = True
+        c["v"][k] = v
         if pr.braced:
             full = np.zeros(pr.p)
             full[list(contact)] = fn
             c["fn"][k] = full
         c["hand"][k] = st.hand                      # the plant's terms hold the hand ...
         c["hand_d"][k] = loop.hand.target.position(t)[0]
-        c["constraint"][k] = np.nan
-        if pr.p == 0:
-            points = np.zeros((0, 3))
-        elif st.brace is not None and len(contact) == pr.p:   # ... and every brace point
-            points = np.reshape(st.brace.r, (pr.p, 3))
-        else:
-            model, data = loop.plant.model, loop.sample_data
-            pin.framesForwardKinematics(model, data, loop.q_of(y[lay.theta]))
-            points = np.array([data.oMf[int(fid)].translation
-                               for fid in pr.brace_fids]).reshape(pr.p, 3)
-        c["brace"][k] = points
-        for j in contact:                                   # C / |n| of Eq. 2
-            c["constraint"][k, j] = (loop.constraint.surfaces[j].residual(points[j])
-                                     / loop._normal_len[j])
-        c["energy_in"][k] = y[lay.energy]
-        c["losses"][k] = y[lay.losses]
-        m_plant = loop.payload(t)
-        c["payload_kg"][k] = m_plant
-        m_ctrl = float(y[lay.m_hat]) if pr.estimator else m_plant
-        if pr.estimator:
-            c["payload_est_kg"][k] = m_ctrl
-        c["brace_target"][k] = loop.targets(y, m_ctrl)[0]
+        if pr.p:
+            if st.brace is not None and len(contact) == pr.p:   # ... and every brace point
+                points = np.reshape(st.brace.r, (pr.p, 3))
+            else:
+                model, data = loop.plant.model, loop.sample_data
+                pin.framesForwardKinematics(model, data, loop.q_of(y[loop.layout.theta]))
+                points = np.array([data.oMf[int(fid)].translation for fid in pr.brace_fids])
+            c["brace"][k] = points
+            c["constraint"][k] = np.nan
+            for j in contact:                               # C / |n| of Eq. 2
+                c["constraint"][k, j] = (loop.constraint.surfaces[j].residual(points[j])
+                                         / loop._normal_len[j])
+        c["payload_kg"][k] = loop.payload(t)
         self.reached = max(self.reached, k)
         if self.progress is not None:
             self.progress(t)
+
+    def columns(self, count: int) -> dict[str, np.ndarray]:
+        """The arrays of the first ``count`` samples, as :class:`Samples` names them."""
+        lay, pr = self.loop.layout, self.loop.problem
+        Y = self.states[:count]
+        out = {name: col[:count] for name, col in self.cols.items()}
+        out.update(theta=Y[:, lay.theta].copy(), dtheta=Y[:, lay.dtheta].copy(),
+                   i=Y[:, lay.i].copy(), energy_in=Y[:, lay.energy].copy(),
+                   losses=Y[:, lay.losses].copy(),
+                   payload_est_kg=(Y[:, lay.m_hat].copy() if pr.estimator
+                                   else np.full(count, np.nan)))
+        targets = np.full((count, pr.p, 3), np.nan)           # b_k: fixed, or the state's
+        targets[self.recorded[:count]] = pr.brace_target_m
+        for k in lay.online:
+            targets[:, k] = Y[:, lay.b[k]]
+        out["brace_target"] = targets
+        return out
 
     def stop_at(self, t_s: float) -> None:
         """The run ends at t_s [s]: drop the samples after it."""
@@ -457,7 +484,7 @@ def run(problem: Problem, progress: Callable[[float], None] | None = None) -> Sa
     if stop_reason is not None:
         stop_message += f" (stopped at t = {t_out[rec.reached]:.2f} s)"
     last = rec.reached + 1
-    cols: dict[str, Any] = {k: v[:last] for k, v in rec.cols.items()}
+    cols: dict[str, Any] = rec.columns(last)
     return Samples(t=t_out[:last].copy(), **cols, events=events.events, stop_reason=stop_reason,
                    stop_message=stop_message, steps=stats.steps, rejected=stats.rejected,
                    evaluations=stats.evaluations, jacobians=0, engine="python",
