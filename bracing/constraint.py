@@ -12,7 +12,6 @@ rdot_t the velocity in the surface plane and w the regularisation width [m/s].
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -124,13 +123,6 @@ class BraceConstraint:
         self.unit_normals = np.array([s.unit_normal for s in surfaces]).reshape(-1, 3)
         self.offsets = np.array([s.offset_m for s in surfaces], dtype=float)
         self.P = 1.0 / np.linalg.norm(self.normals, axis=1) if surfaces else np.zeros(0)
-        # the one point of a p = 1 constraint as Python floats (see point_terms)
-        if len(surfaces) == 1:
-            self._normal0 = self.normals[0].copy()
-            self._n0 = tuple(self.normals[0].tolist())
-            self._u0 = tuple(self.unit_normals[0].tolist())
-            self._d0, self._P0, self._K0 = (float(self.offsets[0]), float(self.P[0]),
-                                            float(self.K[0]))
 
     @property
     def p(self) -> int:
@@ -166,63 +158,6 @@ class BraceConstraint:
         return ConstraintTerms(r=r, J=J, rdot=rdot, C=C, Cdot=Cdot, Cq=Cq, Jc_T=Cq.T * self.P,
                                Jt_T=Jt_T, drift=drift, slip=slip, slip_dir=slip_dir,
                                P=self.P, K=self.K)                 # Jc: Eq. 5, 7
-
-    def point_terms(self, r: np.ndarray, J: np.ndarray, drift_vec: np.ndarray,
-                    dq: np.ndarray) -> PointConstraint:
-        """Eq. 2-13 for a constraint of one brace point (p = 1): :meth:`terms` with its scalars as
-        Python floats and its rows as (n,) vectors, the same arithmetic operation for operation
-        (so the same numbers, bit for bit; numpy's sums of three are left to right).
-
-        Args:
-            r: the point's position (3,) [m].
-            J: its linear world Jacobian (3, n) [m/rad] (Eq. 4).
-            drift_vec: its classical acceleration at zero joint acceleration (3,) [m/s^2].
-            dq: joint rates (n,) [rad/s].
-        """
-        (nx, ny, nz), (ux, uy, uz) = self._n0, self._u0
-        rdot = J.dot(dq)                                          # (3,)
-        r0, r1, r2 = r.tolist()
-        v0, v1, v2 = rdot.tolist()
-        a0, a1, a2 = drift_vec.tolist()
-        C = nx * r0 + ny * r1 + nz * r2 - self._d0                  # Eq. 2
-        Cdot = nx * v0 + ny * v1 + nz * v2
-        drift = nx * a0 + ny * a1 + nz * a2                         # Eq. 12
-        Cq = self._normal0.dot(J)                                   # dC/dq^T (n,)
-        along = ux * v0 + uy * v1 + uz * v2                         # sliding velocity: rdot
-        t0, t1, t2 = v0 - along * ux, v1 - along * uy, v2 - along * uz   # minus its normal part
-        slip = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
-        scale = math.sqrt(slip * slip + self.width2)                # regularised Eq. 6
-        slip_dir = (t0 / scale, t1 / scale, t2 / scale)
-        Jt_T = np.array(slip_dir).dot(J)                            # Eq. 6, 8 (n,)
-        Jc_T = Cq if self._P0 == 1.0 else Cq * self._P0            # Eq. 5, 7 (x 1 is exact)
-        return PointConstraint(r, J, rdot, C, Cdot, Cq, Jc_T, Jt_T, drift, slip, slip_dir,
-                               self._P0, self._K0)
-
-
-class PointConstraint(NamedTuple):
-    """:class:`ConstraintTerms` of one brace point (p = 1), scalars as floats, rows as (n,).
-
-    Attributes:
-        r: position (3,) [m].  J: linear world Jacobian (3, n) [m/rad].  rdot: velocity (3,) [m/s].
-        C, Cdot: Eq. 2 and its rate [m · |n|], [m/s · |n|].
-        Cq: dC/dq^T (n,).  Jc_T: J_c^T (n,) of Eq. 5, 7.  Jt_T: J_t^T (n,) of Eq. 6, 8 [m/rad].
-        drift: Eq. 12 [m/s^2 · |n|].  slip: |rdot_t| [m/s].  slip_dir: (3 floats) [-].
-        P: 1/|n|.  K: sliding friction [-] (Eq. 13).
-    """
-
-    r: np.ndarray
-    J: np.ndarray
-    rdot: np.ndarray
-    C: float
-    Cdot: float
-    Cq: np.ndarray
-    Jc_T: np.ndarray
-    Jt_T: np.ndarray
-    drift: float
-    slip: float
-    slip_dir: tuple[float, float, float]
-    P: float
-    K: float
 
 
 class ForceRelation(NamedTuple):
@@ -276,38 +211,3 @@ def force_relation(
     A = Mc * terms.P - B.dot(terms.Jt_T) * terms.K        # Eq. 19 (P, K scale the columns)
     a = B.dot(bias) - drift                               # Eq. 17
     return ForceRelation(B=B, a=a, A=A, Mc=Mc)
-
-
-class PointRelation(NamedTuple):
-    """:class:`ForceRelation` of one brace point (p = 1): A f_n = a - B tau with scalars A, a.
-
-    Attributes:
-        B: (dC/dq^T) M^{-1} (n,) of Eq. 16.  a: Eq. 17 [m/s^2].  A: Eq. 19 [1/kg].
-        Mc: Eq. 15 [1/kg].
-    """
-
-    B: np.ndarray
-    a: float
-    A: float
-    Mc: float
-
-    def force(self, tau: np.ndarray) -> float:
-        """f_n [N] from Eq. 1 for joint torques tau [N·m]: A f_n = a - B tau."""
-        return (self.a - float(self.B.dot(tau))) / self.A
-
-
-def point_relation(terms: PointConstraint, Minv: np.ndarray, bias: np.ndarray,
-                   stabilisation: float) -> PointRelation:
-    """:func:`force_relation` for one brace point (p = 1), the same arithmetic (Eq. 15-19).
-
-    Args:
-        terms: the point's constraint terms.
-        Minv: inverse of M + J_m (n, n) [1/(kg·m^2)].
-        bias: (D + D_m) dq + h + g (n,) [N·m].
-        stabilisation: 2 alpha Cdot + beta^2 C [m/s^2] added to the drift.
-    """
-    B = terms.Cq.dot(Minv)                                    # Eq. 16
-    Mc = float(B.dot(terms.Cq))                               # Eq. 15
-    A = Mc * terms.P - float(B.dot(terms.Jt_T)) * terms.K     # Eq. 19
-    a = float(B.dot(bias)) - (terms.drift + stabilisation)    # Eq. 17
-    return PointRelation(B, a, A, Mc)

@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bracing.constraint import ForceRelation
-from bracing.dynamics import PointTerms, StateTerms
+from bracing.dynamics import StateTerms
 from bracing.errors import InvalidParameter
 
 
@@ -66,6 +66,11 @@ class CircleTarget:
         return self._w
 
     @property
+    def per_axis(self) -> tuple[tuple[float, float, float], ...]:
+        """(c, rho u, rho v) [m] of each world axis x, y, z, as floats."""
+        return self._xyz
+
+    @property
     def center(self) -> np.ndarray:
         """c (3,) [m]."""
         return self._c
@@ -117,7 +122,7 @@ class HandTask:
         self.Kp = np.asarray(Kp, dtype=float).reshape(3, 3)
         self.Kd = np.asarray(Kd, dtype=float).reshape(3, 3)
 
-    def torque(self, t: float, st: StateTerms | PointTerms) -> np.ndarray:
+    def torque(self, t: float, st: StateTerms) -> np.ndarray:
         """The hand term of Eq. 24 (and Eq. 31) [N·m] at time t [s]."""
         err, rate = self.target.errors(t, st.hand, st.hand_vel)
         return st.J_hand.T.dot(self.Kp.dot(err) + self.Kd.dot(rate))
@@ -195,10 +200,6 @@ class BracingController:
         self.brace_Kp = np.asarray(brace_Kp, dtype=float).reshape(-1, 3, 3)
         self.brace_Kd = np.asarray(brace_Kd, dtype=float).reshape(-1, 3, 3)
         self._no_rates = np.zeros((len(self.brace_Kp), 3))
-        self._fnd0 = float(self.fn_desired[0]) if len(self.fn_desired) == 1 else math.nan
-        # point_torque's K_p, K_d of its point and the rate of a fixed target
-        self._point_gains = ((self.brace_Kp[0], self.brace_Kd[0], self._no_rates[0])
-                             if len(self.brace_Kp) == 1 else ())
         self.Kv = np.asarray(Kv, dtype=float)
         self.saturation = saturation
 
@@ -224,28 +225,6 @@ class BracingController:
         tau = bracing_torque(rel, b.Cq, self.fn_desired, p, self.weighted)
         return tau if self.saturation is None else self.saturation.torque(tau)
 
-    def point_torque(self, t: float, st: PointTerms, target: np.ndarray,
-                     target_rate: np.ndarray | None = None) -> np.ndarray:
-        """:meth:`torque` for one braced point (p = 1) on :meth:`CoupledDynamics.point_terms`,
-        the same arithmetic (Eq. 23-24) with the scalars of Eq. 1 as floats.
-
-        Args:
-            t: time [s].  st: the controller's model terms.
-            target, target_rate: b (3,) [m] and its rate (3,) [m/s] (None: fixed).
-        """
-        rel, b = st.relation, st.brace
-        assert rel is not None and b is not None
-        Kp, Kd, rate = self._point_gains if target_rate is None else (
-            *self._point_gains[:2], target_rate)
-        p = self.hand.torque(t, st) + b.J.T.dot(Kp.dot(target - b.r)
-                                                + Kd.dot(rate - b.rdot))  # Eq. 24
-        rhs = rel.a - rel.A * self._fnd0 - float(rel.B.dot(p))         # a - A f_nd - B p
-        if self.weighted:
-            tau = b.Cq * (rhs / rel.Mc) + p                            # C_q^T M_c^-1 (...) + p
-        else:
-            tau = rel.B / float(rel.B.dot(rel.B)) * rhs + p            # B^+ (...) + p, Eq. 23
-        return tau if self.saturation is None else self.saturation.torque(tau)
-
     def voltage(self, t: float, st: StateTerms, targets: np.ndarray,
                 target_rates: np.ndarray | None = None) -> np.ndarray:
         """v of Eq. 25 [V]."""
@@ -265,7 +244,7 @@ class FreeController:
         self.gravity_compensation = bool(gravity_compensation)
         self.saturation = saturation
 
-    def torque(self, t: float, st: StateTerms | PointTerms) -> np.ndarray:
+    def torque(self, t: float, st: StateTerms) -> np.ndarray:
         tau = self.hand.torque(t, st)
         if self.gravity_compensation:
             assert st.g is not None, "evaluate the terms with gravity=True"

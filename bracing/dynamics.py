@@ -19,15 +19,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from bracing.constraint import (
-    BraceConstraint,
-    ConstraintTerms,
-    ForceRelation,
-    PointConstraint,
-    PointRelation,
-    force_relation,
-    point_relation,
-)
+from bracing.constraint import BraceConstraint, ConstraintTerms, ForceRelation, force_relation
 from bracing.errors import InvalidParameter
 from bracing.model import LWA, RobotModel
 from bracing.motor import DriveParameters
@@ -67,29 +59,6 @@ class StateTerms(NamedTuple):
     brace: ConstraintTerms | None
     relation: ForceRelation | None
     g: np.ndarray | None = None
-
-
-class PointTerms(NamedTuple):
-    """:class:`StateTerms` of an arm with at most one brace point, for the right-hand side of
-    the Python engine: its scalars are floats, and ``Minv``, ``bias`` and ``g`` may be views
-    into the dynamics' Pinocchio Data (valid until its next evaluation).
-
-    Attributes:
-        Minv: (M + J_m)^-1 (n, n).  bias: (D + D_m) dq + h + g (n,) [N·m].
-        hand, hand_vel: (3,) [m], [m/s].  J_hand: (3, n) [m/rad].
-        brace: the point's terms (Eq. 2-13), None for a free arm.
-        relation: its A, a, B (Eq. 15-19), None for a free arm.
-        g: g(q) (n,) [N·m] when asked for.
-    """
-
-    Minv: np.ndarray
-    bias: np.ndarray
-    hand: np.ndarray
-    hand_vel: np.ndarray
-    J_hand: np.ndarray
-    brace: PointConstraint | None
-    relation: PointRelation | None
-    g: np.ndarray | None
 
 
 class CoupledDynamics:
@@ -132,8 +101,7 @@ class CoupledDynamics:
         self.painleve_ratio = float(painleve_ratio)
         self.model.armature = drive.Jm.copy()  # crba and aba then give M + J_m (Eq. 20)
         self._D_total = drive.D_total
-        self._hand_fid = int(robot.hand_fid)
-        self._two_alpha = self.alpha * 2.0
+        self.two_alpha = self.alpha * 2.0
 
     @property
     def braced(self) -> bool:
@@ -167,58 +135,12 @@ class CoupledDynamics:
             acc = np.array([pin.getFrameClassicalAcceleration(model, data, f, LWA).linear
                             for f in fids])
             brace = self.constraint.terms(r, J, acc, dq)
-            stab = self._two_alpha * brace.Cdot + self.beta2 * brace.C
+            stab = self.two_alpha * brace.Cdot + self.beta2 * brace.C
             relation = force_relation(brace, Minv, bias, stab)
         g = pin.computeGeneralizedGravity(model, data, q).copy() if gravity else None
         return StateTerms(Mbar=Mbar, Minv=Minv, nle=nle, bias=bias, hand=hand,
                           hand_vel=J_hand.dot(dq), J_hand=J_hand, brace=brace,
                           relation=relation, g=g)
-
-    def point_terms(self, q: np.ndarray, dq: np.ndarray, gravity: bool = False) -> PointTerms:
-        """:meth:`terms` of a dynamics with at most one brace point, the same arithmetic
-        (bit for bit) with fewer array operations: the one point's scalars are floats.
-
-        Args:
-            q: Pinocchio's configuration.  dq: joint rates [rad/s].
-            gravity: also evaluate g(q) [N·m].
-        """
-        model, data, hid = self.model, self.data, self._hand_fid
-        pin.computeAllTerms(model, data, q, dq)     # M + J_m, h + g, Jacobians, drift (Eq. 12)
-        bias = data.nle + self._D_total * dq
-        Minv = pin.computeMinverse(model, data, q)
-        hand = pin.updateFramePlacement(model, data, hid).translation
-        J_hand = pin.getFrameJacobian(model, data, hid, LWA)[:3]
-        brace = relation = None
-        cons = self.constraint
-        if cons is not None:
-            f = cons.frame_ids[0]
-            brace = cons.point_terms(
-                pin.updateFramePlacement(model, data, f).translation,
-                pin.getFrameJacobian(model, data, f, LWA)[:3],
-                pin.getFrameClassicalAcceleration(model, data, f, LWA).linear, dq)
-            stab = self._two_alpha * brace.Cdot + self.beta2 * brace.C     # Baumgarte
-            relation = point_relation(brace, Minv, bias, stab)
-        g = pin.computeGeneralizedGravity(model, data, q) if gravity else None
-        return PointTerms(Minv, bias, hand, J_hand.dot(dq), J_hand, brace, relation, g)
-
-    def point_accelerations(self, st: PointTerms, tau: np.ndarray) -> tuple[np.ndarray, float]:
-        """:meth:`accelerations` of :meth:`point_terms`: (ddq [rad/s^2], f_n [N], 0.0 for a free
-        arm) for joint torques tau [N·m], with the Painlevé check (Eq. 1, 20)."""
-        b = st.brace
-        if b is None:
-            return st.Minv.dot(tau - st.bias), 0.0
-        fn = self.point_force(st, tau)                                           # Eq. 1
-        ddq = st.Minv.dot(tau - st.bias + (b.Jc_T - b.Jt_T * b.K) * fn)          # Eq. 20
-        return ddq, fn
-
-    def point_force(self, st: PointTerms, tau: np.ndarray) -> float:
-        """f_n [N] of Eq. 1 (0.0 for a free arm) on :meth:`point_terms` for joint torques tau
-        [N·m], after the Painlevé check."""
-        rel, b = st.relation, st.brace
-        if rel is None or b is None:
-            return 0.0
-        self.check_margin(rel.A, rel.Mc * b.P)
-        return rel.force(tau)
 
     def check_painleve(self, st: StateTerms) -> None:
         """Raise :class:`PainleveStop` when friction drives A (Eq. 19) to zero or below."""

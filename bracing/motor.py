@@ -151,6 +151,16 @@ class VoltageLaw:
         object.__setattr__(self, "_lower", None if self.voltage_limit is None
                            else -np.asarray(self.voltage_limit, dtype=float))
 
+    @property
+    def current_loop(self) -> bool:
+        """A current-controlled drive (some K_i > 0)."""
+        return self._current_loop
+
+    @property
+    def lower_limit(self) -> np.ndarray | None:
+        """-``voltage_limit`` [V], or None without a clip."""
+        return self._lower
+
     def voltage(self, tau: np.ndarray, dq: np.ndarray, i: np.ndarray) -> np.ndarray:
         """v [V] for the torque command tau [N·m] at joint rates dq [rad/s], currents i [A]."""
         v = self.Kv * tau
