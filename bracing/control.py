@@ -93,6 +93,12 @@ class CircleTarget:
         return (np.array([x + c * u + s * v for x, u, v in self._xyz]),
                 np.array([w * (c * v - s * u) for _, u, v in self._xyz]))
 
+    def reference(self, t: float) -> np.ndarray:
+        """r_d [m] at time t [s] (Eq. 26; the first of :meth:`position`, its arithmetic)."""
+        w = self._w
+        c, s = math.cos(w * t), math.sin(w * t)
+        return np.array([x + c * u + s * v for x, u, v in self._xyz])
+
     def errors(self, t: float, r: np.ndarray, rdot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(r_d - r [m], dr_d/dt - rdot [m/s]) at time t [s] for a point at r (3,) [m] moving at
         rdot (3,) [m/s]: the tracking errors of Eq. 24 and 31 (:meth:`position`'s arithmetic)."""

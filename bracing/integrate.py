@@ -95,23 +95,28 @@ def dopri5(
         on_sample(0, t, y)
     if t_final <= t:
         return y
-    k1 = f(t, y)
+    K = np.empty((7, y.size))                     # the stages' rates
+    K[0] = f(t, y)
     st.evaluations += 1
+    heads = [K[:s] for s in range(7)]             # the stages before stage s (views of K)
+    rows, nodes = _A_ROWS, _C
     h = min(max_step, 1e-3 * max(t_final - t, 1e-3))
-    K = np.empty((7, y.size))
     atol_v = np.broadcast_to(np.asarray(atol, dtype=float), y.shape)
+    times = [float(x) for x in t_out]
+    count = len(times)
     nxt = 1                                       # next output index
     eps = 1e-12 * max(1.0, abs(t_final))
+    abs_y = np.abs(y)
     while t < t_final - eps:
         last = h >= t_final - t - eps
         h_try = t_final - t if last else h
-        K[0] = k1
         for s in range(1, 7):
-            y_stage = y + h_try * _A_ROWS[s].dot(K[:s])
-            K[s] = f(t + _C[s] * h_try, y_stage)
+            y_stage = y + h_try * rows[s].dot(heads[s])
+            K[s] = f(t + nodes[s] * h_try, y_stage)
         st.evaluations += 6
         y_new = y_stage                           # the stage-7 point is the 5th-order solution
-        scale = atol_v + rtol * np.maximum(np.abs(y), np.abs(y_new))
+        abs_new = np.abs(y_new)
+        scale = atol_v + rtol * np.maximum(abs_y, abs_new)
         z = h_try * _E.dot(K) / scale
         err = math.sqrt(float((z * z).sum()) / z.size)          # the RMS norm (np.mean's sum)
         if not math.isfinite(err):
@@ -119,25 +124,26 @@ def dopri5(
         if err <= 1.0:
             t_new = t_final if last else t + h_try
             # dense output on (t, t_new]
-            if on_sample is not None and nxt < len(t_out) and t_out[nxt] <= t_new + eps:
+            if on_sample is not None and nxt < count and times[nxt] <= t_new + eps:
                 ydiff = y_new - y
                 bspl = h_try * K[0] - ydiff
                 r4 = ydiff - h_try * K[6] - bspl
                 r5 = h_try * _D.dot(K)
-                while nxt < len(t_out) and t_out[nxt] <= t_new + eps:
-                    th = (float(t_out[nxt]) - t) / h_try
+                while nxt < count and times[nxt] <= t_new + eps:
+                    th = (times[nxt] - t) / h_try
                     th1 = 1.0 - th
-                    on_sample(nxt, float(t_out[nxt]),
+                    on_sample(nxt, times[nxt],
                               y + th * (ydiff + th1 * (bspl + th * (r4 + th1 * r5))))
                     nxt += 1
-            t, y = t_new, y_new
-            k1 = K[6].copy()
+            t, y, abs_y = t_new, y_new, abs_new
+            K[0] = K[6]                           # first same as last
             st.steps += 1
             if on_step is not None:
                 replaced = on_step(t, y)
                 if replaced is not None:
                     y = replaced
-                    k1 = f(t, y)
+                    abs_y = np.abs(y)
+                    K[0] = f(t, y)
                     st.evaluations += 1
             fac = min(5.0, max(0.2, 0.9 * err ** -0.2 if err > 1e-10 else 5.0))
             h = h_try * fac

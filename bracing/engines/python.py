@@ -554,6 +554,8 @@ class Recorder:
         }
         self.recorded = np.zeros(N, dtype=bool)
         self.reached = 0
+        self.planes = [(sf.n, sf.offset_m, length) for sf, length in
+                       zip(loop.constraint.surfaces, loop._normal_len, strict=True)]
 
     def record(self, k: int, t: float, y: np.ndarray, contact: Points, control: Points) -> None:
         loop, pr, c = self.loop, self.loop.problem, self.cols
@@ -561,12 +563,14 @@ class Recorder:
         self.states[k] = y
         self.recorded[k] = True
         c["v"][k] = v
-        if pr.braced:
+        if len(contact) == pr.p:                    # f_n of every point, 0 N while lifted
+            c["fn"][k] = fn
+        elif pr.braced:
             full = np.zeros(pr.p)
             full[list(contact)] = fn
             c["fn"][k] = full
         c["hand"][k] = hand                         # the plant's terms hold the hand ...
-        c["hand_d"][k] = loop.hand.target.position(t)[0]
+        c["hand_d"][k] = loop.hand.target.reference(t)
         if pr.p:
             if contact_r is not None and len(contact) == pr.p:   # ... and every brace point
                 points = contact_r
@@ -576,9 +580,9 @@ class Recorder:
                 points = np.array([data.oMf[int(fid)].translation for fid in pr.brace_fids])
             c["brace"][k] = points
             c["constraint"][k] = np.nan
-            for j in contact:                               # C / |n| of Eq. 2
-                c["constraint"][k, j] = (loop.constraint.surfaces[j].residual(points[j])
-                                         / loop._normal_len[j])
+            for j in contact:               # C / |n| of Eq. 2 (PlaneSurface.residual / |n|)
+                nrm, d, length = self.planes[j]
+                c["constraint"][k, j] = float(nrm @ points[j] - d) / length
         c["payload_kg"][k] = loop.payload(t)
         self.reached = max(self.reached, k)
         if self.progress is not None:
