@@ -10,6 +10,13 @@ may add it as a point mass; the two agree, see the module docstring of :mod:`bra
 
 State y = (theta (n), theta_dot (n), i (n), [p_hat (n), m_hat (1)] with the estimator,
 [b_k (3) per online brace], E_in (n), losses (4)).
+
+Speed: a pair of contact/control sets with at most one brace point each (every run with one
+brace point, the free arm, a lifted point still braced) is evaluated by :class:`_PointLoop`, the
+classes' arithmetic written out in one function with the point's scalars as Python floats: the
+same operations in the same order, so the same numbers bit for bit (the adaptive step sequence
+follows the last bits of the rates), at a third of the cost. ``ClosedLoop(problem, fused=False)``
+evaluates every set with the classes; tests/test_python_engine.py compares the two.
 """
 
 from __future__ import annotations
@@ -218,8 +225,8 @@ class _PointLoop:
         m_plant = loop.payload(t)
         m_ctrl = float(y[lay.m_hat]) if self.estimator else m_plant
         loop.plant.set_payload(m_plant)                     # the plant, Eq. 20-22
-        plant = self.plan.plant_gravity
-        Minv, bias, hand, J_hand, hand_vel, g, brace = self.plant.terms(q, dq, plant)
+        Minv, bias, hand, J_hand, hand_vel, g, brace = self.plant.terms(
+            q, dq, self.plan.plant_gravity)
         if self.ctrl is None:                               # the controller's terms
             c_terms = (Minv, bias, hand, J_hand, hand_vel, g, brace)
         else:
@@ -304,10 +311,18 @@ class _PointLoop:
 
 
 class ClosedLoop:
-    """The closed-loop right-hand side of one problem for given contact and control sets."""
+    """The closed-loop right-hand side of one problem for given contact and control sets.
 
-    def __init__(self, problem: Problem) -> None:
+    Args:
+        problem: the run.
+        fused: evaluate sets of at most one brace point each with :class:`_PointLoop` (the
+            same numbers, faster); False: with the classes of the equations only (the
+            reference the tests compare the fused loop with).
+    """
+
+    def __init__(self, problem: Problem, fused: bool = True) -> None:
         pr = self.problem = problem
+        self.fused = fused
         self.layout = Layout(problem)
         self.drive = DriveParameters(D=pr.D.copy(), Km=pr.Km.copy(), R=pr.R.copy(),
                                      L=pr.L.copy(), Jm=np.asarray(pr.model.armature).copy(),
@@ -343,9 +358,7 @@ class ClosedLoop:
         self._q_plain, self._theta_plain = qi[~unb], np.flatnonzero(~unb)
         self._q_cos, self._theta_cos = qi[unb], np.flatnonzero(unb)
         self._normal_len = [float(np.linalg.norm(s.n)) for s in self.constraint.surfaces]
-        # R, K_m, 1/L, D + D_m per joint as floats, and numpy's sum of joint-wise terms
-        self._drive_lists = tuple(np.asarray(a, dtype=float).tolist() for a in (
-            self.drive.R, self.drive.Km, self.drive.inv_L, self.drive.D_total))
+        # numpy's sum of joint-wise terms: left to right below 8 terms, pairwise from 8 on
         self._joint_sum: Callable[[list[float]], float] = (
             sum if pr.n < 8 else lambda terms: float(np.sum(terms)))
         self.segment = (0.0, float(pr.t_out[-1]), pr.payload_at(0.0),
@@ -415,7 +428,7 @@ class ClosedLoop:
                 controller=self.controller(control) if control else None, control_idx=idx,
                 targets=(None if self.layout.online else pr.brace_target_m[idx].copy()),
                 plant_gravity=gravity and not pr.estimator, ctrl_gravity=gravity, point=None)
-            if len(contact) <= 1 and len(control) <= 1:
+            if self.fused and len(contact) <= 1 and len(control) <= 1:
                 plan = self._plans[key] = plan._replace(point=_PointLoop(self, plan))
         return plan
 
@@ -611,9 +624,11 @@ class Recorder:
         self.reached = max(0, min(self.reached, keep))
 
 
-def run(problem: Problem, progress: Callable[[float], None] | None = None) -> Samples:
-    """Solve ``problem`` (see :mod:`bracing.problem`) and return its samples."""
-    loop = ClosedLoop(problem)
+def run(problem: Problem, progress: Callable[[float], None] | None = None, *,
+        fused: bool = True) -> Samples:
+    """Solve ``problem`` (see :mod:`bracing.problem`) and return its samples (``fused``: see
+    :class:`ClosedLoop`)."""
+    loop = ClosedLoop(problem, fused)
     rec = Recorder(loop, progress)
     t_out = problem.t_out
     y = loop.initial_state()
