@@ -177,15 +177,15 @@ class ForceRelation(NamedTuple):
 
     def force(self, tau: np.ndarray) -> np.ndarray:
         """f_n [N] from Eq. 1 for joint torques tau [N·m]: A f_n = a - B tau."""
-        rhs = self.a - self.B @ np.asarray(tau, dtype=float)
+        rhs = self.a - self.B.dot(tau)
         return rhs / self.A[0, 0] if len(rhs) == 1 else np.linalg.solve(self.A, rhs)
 
     def painleve_margin(self, P: np.ndarray) -> tuple[float, float]:
         """(smallest real part of the eigenvalues of A, smallest eigenvalue of sym(M_c P)):
         A -> 0 while M_c P stays positive is the Painlevé case."""
-        McP = self.Mc * P[None, :]
         if len(P) == 1:
-            return float(self.A[0, 0]), float(McP[0, 0])
+            return float(self.A[0, 0]), float(self.Mc[0, 0] * P[0])
+        McP = self.Mc * P
         return (float(np.min(np.linalg.eigvals(self.A).real)),
                 float(np.min(np.linalg.eigvalsh(0.5 * (McP + McP.T)))))
 
@@ -206,8 +206,8 @@ def force_relation(
             (Baumgarte: 2 alpha Cdot + beta^2 C), ``None`` for the exact Eq. 12.
     """
     drift = terms.drift if stabilisation is None else terms.drift + stabilisation
-    B = terms.Cq @ Minv                                   # Eq. 16
-    Mc = B @ terms.Cq.T                                   # Eq. 15
-    A = Mc * terms.P[None, :] - (B @ terms.Jt_T) * terms.K[None, :]   # Eq. 19
-    a = B @ np.asarray(bias, dtype=float) - drift         # Eq. 17
+    B = terms.Cq.dot(Minv)                                # Eq. 16
+    Mc = B.dot(terms.Cq.T)                                # Eq. 15
+    A = Mc * terms.P - B.dot(terms.Jt_T) * terms.K        # Eq. 19 (P, K scale the columns)
+    a = B.dot(bias) - drift                               # Eq. 17
     return ForceRelation(B=B, a=a, A=A, Mc=Mc)
