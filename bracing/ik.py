@@ -92,7 +92,7 @@ def _levenberg_marquardt(residual: Any, jac: Any, x0: np.ndarray, lo: np.ndarray
     cost = float(r @ r)
     damping = 1e-3
     for _ in range(max_iter):
-        if cost < 1e-30:
+        if cost < 1e-30 or float(np.abs(r).max()) < 1e-13:   # far below any tolerance [m]
             break
         J = jac(x)
         H, g = J.T @ J, J.T @ r
@@ -148,27 +148,61 @@ def _reach_check(robot: RobotModel, targets: Sequence[IKTarget]) -> None:
         prev_fid, prev_pos = t.fid, t.position
 
 
-def _branch_ok(robot: RobotModel, targets: Sequence[IKTarget], theta: np.ndarray, side: str,
-               basis: np.ndarray) -> bool:
+def _angle(d: np.ndarray) -> float:
+    return float(np.arctan2(d[1], d[0]))
+
+
+def _branch(robot: RobotModel, targets: Sequence[IKTarget], theta: np.ndarray, side: str,
+            basis: np.ndarray) -> tuple[bool, np.ndarray]:
+    """(whether the pose is on the ``side`` branch, the pose's mirror image): every segment of
+    the chain (base -> target 1 -> ...) with a joint off the side of its chord reflected across
+    its chord. The reflection keeps the segment's ends, so it places the targets as the pose
+    does, on the other branch. Each joint turns by s (D_after - D_before), D = 2 (psi - phi) the
+    turn of a link of a reflected segment (phi its direction, psi the chord's; 0 for the
+    others), s the sign of the joint axis along the plane normal."""
     model, data = robot.model, robot.model.createData()
-    pin.framesForwardKinematics(model, data, robot.q_of(theta))
+    q = robot.q_of(theta)
+    pin.framesForwardKinematics(model, data, q)
+    jac = pin.computeJointJacobians(model, data, q)
+    normal = np.cross(basis[0], basis[1])
     start = data.oMi[1].translation.copy()
-    done = 1
+    done = 0   # joint 1 sits at the start of the first segment: it turns that segment
     sign = 1.0 if side == "up" else -1.0
+    ok, mirror = True, theta.copy()
     for t in sorted(targets, key=lambda t: len(_chain_joints(model, t.fid))):
         chain = _chain_joints(model, t.fid)
         end = data.oMf[t.fid].translation
         chord = basis @ (end - start)
-        for j in chain:
-            if j <= done:
-                continue
-            mid = basis @ (data.oMi[j].translation - start)
-            if float(np.linalg.norm(mid)) < 1e-9:   # the joint at the segment's start
-                continue
-            if sign * _cross2(chord, mid) <= 1e-9:
-                return False
+        joints = [j for j in chain if j > done]
+        mids = [basis @ (data.oMi[j].translation - start) for j in joints]
+        inner = [m for m in mids if float(np.linalg.norm(m)) >= 1e-9]  # not at the start
+        if any(sign * _cross2(chord, m) <= 1e-9 for m in inner):
+            ok = False
+            points = [np.zeros(2), *inner, chord]
+            psi = _angle(chord)
+            turn = [2.0 * (psi - _angle(b - a)) for a, b in itertools.pairwise(points)]
+            k_link = 0   # the link that starts at the current point
+            for j, m in zip(joints, mids, strict=True):
+                at_start = float(np.linalg.norm(m)) < 1e-9
+                if not at_start:
+                    k_link += 1
+                if robot.joint_kinds[j - 1] == "prismatic":
+                    continue
+                s_j = float(np.sign(normal @ jac[3:, model.joints[j].idx_v]))
+                before = turn[k_link - 1] if k_link > 0 else 0.0
+                mirror[j - 1] += s_j * (turn[k_link] - before)
+            # the joint at the segment's end (the next segment's first) undoes the last turn
+            nxt = [j for j in range(chain[-1] + 1, model.njoints)
+                   if float(np.linalg.norm(data.oMi[j].translation - end)) < 1e-9
+                   and model.parents[j] == chain[-1]]
+            for j in nxt:
+                if robot.joint_kinds[j - 1] != "prismatic":
+                    s_j = float(np.sign(normal @ jac[3:, model.joints[j].idx_v]))
+                    mirror[j - 1] -= s_j * turn[-1]
         start, done = end.copy(), chain[-1]
-    return True
+    turned = [k for k, kind in enumerate(robot.joint_kinds) if kind != "prismatic"]
+    mirror[turned] = np.arctan2(np.sin(mirror[turned]), np.cos(mirror[turned]))  # (-pi, pi]
+    return ok, mirror
 
 
 #: restarts near a converged seed (spatial arms), whose nearest solution is taken
@@ -193,9 +227,14 @@ def _search(robot: RobotModel, targets: Sequence[IKTarget], plane_basis: np.ndar
     found: list[np.ndarray] = []
     least_err = np.inf
     seed_ok = False
+    mirror: list[np.ndarray] = []   # planar: the mirror images of poses on the wrong branch
     for k in range(tries):
+        mirrored = False
         if k == 0:
             q0 = q_seed
+        elif mirror:
+            q0 = mirror.pop()
+            mirrored = True
         elif seed_ok:   # look around the seed's solution for a nearer one
             q0 = np.clip(q_seed + rng.normal(scale=0.3, size=len(q_seed)), sample_lo, sample_hi)
         else:
@@ -204,8 +243,11 @@ def _search(robot: RobotModel, targets: Sequence[IKTarget], plane_basis: np.ndar
         least_err = min(least_err, err)
         if err <= tol:
             if plane_basis is not None:
-                if _branch_ok(robot, targets, q, branch, plane_basis):
+                on_branch, image = _branch(robot, targets, q, branch, plane_basis)
+                if on_branch:
                     return q, err
+                if not mirrored:   # once: the mirror of a mirror's failure is no news
+                    mirror = [image]
                 continue
             found.append(q)
             seed_ok = seed_ok or k == 0

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import os
 from pathlib import Path
 from typing import Any
 
@@ -36,9 +35,6 @@ CELL_A_04 = ["--set", "target.center_m=[0.8,0.5]", "--set", "hand.initial_m=[0.8
 CELL_A_04_OVERRIDES = tuple(CELL_A_04[1::2])
 #: whole optimisations of 30 s runs (about a minute each on 2 cores): opt-in, since the house's
 #: ``slow`` marker alone does not keep a test out of ``make test``
-LONG = pytest.mark.skipif(os.environ.get("BRACING_LONG_TESTS") != "1",
-                          reason="a whole optimisation of 30 s runs; set BRACING_LONG_TESTS=1")
-
 
 def optimize_json(capsys: pytest.CaptureFixture[str], *args: str) -> dict[str, Any]:
     assert main(["optimize", *args, "--json", "--no-progress"]) == 0
@@ -245,7 +241,6 @@ def test_ur5_energy_against_fnd_has_its_minimum_near_60_newton_in_10s_runs(
 
 
 @pytest.mark.slow
-@LONG
 def test_ur5_energy_against_fnd_has_its_minimum_near_60_newton(
         capsys: pytest.CaptureFixture[str]) -> None:
     out = optimize_json(capsys, "ur5_table_braced", "--vary", "braces.0.fn_desired_N=20:120",
@@ -260,7 +255,6 @@ def test_ur5_energy_against_fnd_has_its_minimum_near_60_newton(
 
 
 @pytest.mark.slow
-@LONG
 def test_brace_position_and_fnd_together_on_the_paper_cell(
         capsys: pytest.CaptureFixture[str]) -> None:
     one = optimize_json(capsys, "fig16_base", "--vary", f"{YD2}=0.30:0.70", *CELL_A_04,
