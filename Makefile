@@ -30,7 +30,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest
 
 lint: $(STAMP)
-	$(BIN)/ruff check bracing tests benchmarks
+	$(BIN)/ruff check bracing tests benchmarks tools
 	$(BIN)/mypy
 
 bench: $(STAMP)

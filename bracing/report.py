@@ -459,7 +459,7 @@ def write_report(results: Mapping[str, Any], figures: Mapping[str, str],
         results: the ``results.json`` dict (see the module docstring).
         figures: figure key -> PNG path (keys of :func:`bracing.plots.all_figures`).
         out_dir: the output folder; created if needed.
-        replay_html: path of the meshcat replay HTML, or None.
+        replay_html: path of the meshcat replay HTML (relative: to ``out_dir``), or None.
 
     Returns:
         The path of ``report.md``.
@@ -503,7 +503,9 @@ def write_report(results: Mapping[str, Any], figures: Mapping[str, str],
         placed.update(keys)
     lines += ["## Replay", ""]
     if replay_html:
-        rel = os.path.relpath(Path(replay_html).resolve(), out.resolve())
+        target = Path(replay_html)   # a relative path is the report folder's
+        rel = os.path.relpath((target if target.is_absolute() else out / target).resolve(),
+                              out.resolve())
         lines += [f"Side-by-side meshcat replay (braced and free): [{Path(rel).name}]"
                   f"({Path(rel).as_posix()})", ""]
     else:

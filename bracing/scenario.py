@@ -211,7 +211,7 @@ class Numerics:
 
     rtol: float = 1e-6
     atol: float = 1e-8
-    max_step_s: float = 0.02
+    max_step_s: float = 0.05
     slip_width_mps: float = 0.005
     baumgarte_alpha: float = 20.0
     baumgarte_beta: float = 20.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -75,6 +76,11 @@ def test_reproduce_writes_figures_results_report_and_replay(quick: tuple[Path, d
     report = (out / "report.md").read_text()
     assert "| quantity |" in report.lower() or "quantity" in report.lower()
     assert "replay_start1.html" in report and (out / "replay_start1.html").stat().st_size > 1e5
+    # every local link of the report opens a file of the report's folder (whatever the cwd)
+    links = re.findall(r"\]\(([^)#]+)\)", report)
+    local = [k for k in links if not k.startswith(("http:", "https:"))]
+    assert "replay_start1.html" in local
+    assert all((out / k).resolve().is_file() for k in local), local
     assert not list(out.parent.glob(".results.*")), "temporary folders left behind"
 
 

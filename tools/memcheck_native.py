@@ -1,0 +1,64 @@
+"""Every path of the native core once, short, for a memory checker (docs/native.md).
+
+    PYTHONMALLOC=malloc valgrind --tool=memcheck --leak-check=full \
+        --suppressions=/usr/lib/valgrind/python3.supp .venv/bin/python tools/memcheck_native.py
+
+Runs: fig4 braced and free; lift-off with "continue" and with "stop"; a Painleve stop; two
+braces; the UR5 (a spatial arm, weighted inverse); the Panda (locked joints); the online brace
+with the estimator and a payload step; saturation at voltage limits; the free law with gravity
+compensation; the debug entry points (rhs, jacobian, impact); a bad input that the core
+refuses. Prints one line per case.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bracing.engines import native
+from bracing.errors import BracingError
+from bracing.scenario import load_scenario
+from bracing.simulation import Simulation
+
+CASES: list[tuple[str, list[str]]] = [
+    ("fig4_braced", ["duration_s=1.0"]),
+    ("fig4_free", ["duration_s=1.0"]),
+    ("fig4_free_gc", ["duration_s=0.5"]),
+    ("lift_off_fast_circle", ["duration_s=2.2", "lift_off=continue"]),
+    ("lift_off_fast_circle", ["duration_s=2.2", "lift_off=stop"]),
+    ("planar6r_two_braces", ["duration_s=0.5"]),
+    ("ur5_table_braced", ["duration_s=0.5"]),
+    ("panda_table_braced", ["duration_s=0.3"]),
+    ("pickup_online", ["duration_s=10.5"]),
+    ("fig4_braced", ["duration_s=0.5", "limits=saturate", "motor.voltage_limit_V=2.0"]),
+    ("fig16_base", ["braces.0.initial_m=[0.2,0.0]", "braces.0.target_m=[0.2,0.0]",
+                    "payload_kg=1.0"]),   # the sweep point that stops with Painleve
+]
+
+
+def main() -> None:
+    for name, sets in CASES:
+        try:
+            pb = Simulation(load_scenario(name, sets)).problem()
+        except BracingError as exc:   # a field this scenario lacks: say so, go on
+            print(f"{name} {sets}: skipped ({exc})")
+            continue
+        s = native.run(pb)
+        print(f"{name} {sets}: {s.steps} steps, stop {s.stop_reason}, "
+              f"E {float(np.sum(s.energy_in[-1])):.6g} J")
+    pb = Simulation(load_scenario("fig4_braced", ["duration_s=0.1"])).problem()
+    _, ny = native.state_size(pb)
+    y = np.zeros(ny)
+    y[: pb.n] = pb.theta0
+    out = native.rhs(pb, 0.0, y, [0], [0])
+    jac = native.jacobian(pb, 0.0, y, [0], [0])
+    after = native.impact(pb, 0.0, y, [0])
+    print(f"debug entry points: |f| {np.linalg.norm(out['f']):.4g}, J {jac['fd'].shape}, "
+          f"impact {after.shape}")
+    try:
+        native.rhs(pb, 0.0, np.zeros(3), [0], [0])
+    except BracingError as exc:
+        print(f"bad input refused: {exc}")
+
+
+if __name__ == "__main__":
+    main()
