@@ -121,3 +121,38 @@ def planar_arm_urdf(
   </joint>""")
     out.append("</robot>\n")
     return "\n".join(out)
+
+
+def carriage_arm_urdf(
+    carriage_kg: float = 2.0,
+    com_m: Sequence[float] = (0.0, 0.0, 0.0),
+    inertia_kgm2: Sequence[float] = (0.01, 0.01, 0.01),
+) -> str:
+    """URDF of the paper's arm (:func:`planar_arm_urdf`, no payload) on a carriage that slides
+    along y: a prismatic joint in the arm's plane (limits +-1 m), before joint 1.
+
+    Args:
+        carriage_kg: carriage mass [kg], > 0.
+        com_m: carriage centre of mass in its frame (3,) [m].
+        inertia_kgm2: carriage principal inertias ixx, iyy, izz [kg m^2].
+
+    Returns:
+        The URDF as a string.
+    """
+    if not carriage_kg > 0:
+        raise InvalidParameter(f"carriage_kg: must be > 0 kg, got {carriage_kg}")
+    x, y, z = (float(c) for c in com_m)
+    ixx, iyy, izz = (float(c) for c in inertia_kgm2)
+    carriage = f"""
+  <link name="carriage">
+    <inertial><origin xyz="{x} {y} {z}"/><mass value="{carriage_kg}"/>
+      <inertia ixx="{ixx}" iyy="{iyy}" izz="{izz}" ixy="0" ixz="0" iyz="0"/></inertial>
+  </link>
+  <joint name="slide" type="prismatic">
+    <parent link="base_link"/><child link="carriage"/><origin xyz="0 0 0"/>
+    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="500" velocity="5"/>
+  </joint>"""
+    xml = planar_arm_urdf(payload_kg=0.0)
+    xml = xml.replace('<link name="base_link"/>', '<link name="base_link"/>' + carriage, 1)
+    return xml.replace('<parent link="base_link"/><child link="link1"/>',
+                       '<parent link="carriage"/><child link="link1"/>', 1)

@@ -19,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from bracing.arms import planar_arm_urdf
+from bracing.arms import carriage_arm_urdf, planar_arm_urdf
 from bracing.engines import native, python
 from bracing.problem import Problem
 from bracing.scenario import load_scenario
@@ -28,23 +28,6 @@ from bracing.simulation import Simulation
 pytestmark = pytest.mark.skipif(not native.available(), reason=native.unavailable_reason())
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
-
-
-def _prismatic_arm() -> str:
-    """The paper's arm on a carriage that slides along y (as in tests/test_urdf_variants.py)."""
-    xml = planar_arm_urdf(payload_kg=0.0)
-    carriage = """
-  <link name="carriage">
-    <inertial><origin xyz="0.01 0.02 0.03"/><mass value="2.0"/>
-      <inertia ixx="0.01" iyy="0.02" izz="0.03" ixy="0" ixz="0" iyz="0"/></inertial>
-  </link>
-  <joint name="slide" type="prismatic">
-    <parent link="base_link"/><child link="carriage"/><origin xyz="0 0 0"/>
-    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="500" velocity="5"/>
-  </joint>"""
-    xml = xml.replace('<link name="base_link"/>', '<link name="base_link"/>' + carriage, 1)
-    return xml.replace('<parent link="base_link"/><child link="link1"/>',
-                       '<parent link="carriage"/><child link="link1"/>', 1)
 
 
 def _problem(name: str, tmp_path: Path) -> Problem:
@@ -59,7 +42,7 @@ def _problem(name: str, tmp_path: Path) -> Problem:
         sc = load_scenario("fig4_braced", [f"robot={json.dumps(str(path))}"])
         return Simulation(sc).problem()
     path = tmp_path / "slide.urdf"
-    path.write_text(_prismatic_arm())
+    path.write_text(carriage_arm_urdf(com_m=(0.01, 0.02, 0.03), inertia_kgm2=(0.01, 0.02, 0.03)))
     sc = load_scenario("fig4_free", [f"robot={json.dumps(str(path))}",
                                      "initial_q_rad=[0.1,-0.41151685,-2.31855896,2.73007581,"
                                      "-1.57079633]"])

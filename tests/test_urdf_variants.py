@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from bracing.arms import planar_arm_urdf
+from bracing.arms import carriage_arm_urdf, planar_arm_urdf
 from bracing.cli import main
 from bracing.errors import InvalidURDF
 from bracing.model import RobotModel
@@ -103,25 +103,8 @@ def test_the_x_z_arm_with_its_axis_the_other_way_runs_mirrored(tmp_path: Path,
     assert np.allclose(res.q, -paper_run.q, atol=1e-9)  # type: ignore[attr-defined]
 
 
-def _prismatic_arm() -> str:
-    """The paper's arm on a carriage that slides along y (a prismatic joint in its plane)."""
-    xml = planar_arm_urdf(payload_kg=0.0)
-    carriage = """
-  <link name="carriage">
-    <inertial><origin xyz="0 0 0"/><mass value="2.0"/>
-      <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial>
-  </link>
-  <joint name="slide" type="prismatic">
-    <parent link="base_link"/><child link="carriage"/><origin xyz="0 0 0"/>
-    <axis xyz="0 1 0"/><limit lower="-1" upper="1" effort="500" velocity="5"/>
-  </joint>"""
-    xml = xml.replace('<link name="base_link"/>', '<link name="base_link"/>' + carriage, 1)
-    return xml.replace('<parent link="base_link"/><child link="link1"/>',
-                       '<parent link="carriage"/><child link="link1"/>', 1)
-
-
 def test_a_prismatic_joint_in_the_plane_keeps_the_arm_planar(tmp_path: Path) -> None:
-    xml = _prismatic_arm()
+    xml = carriage_arm_urdf()
     path = _write(tmp_path, "slide", xml)
     robot = RobotModel(str(path), "hand")
     assert robot.joint_kinds[0] == "prismatic"
