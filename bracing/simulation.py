@@ -52,6 +52,7 @@ class Simulation:
         self.robot = robot if robot is not None else self._load_robot(sc)
         robot = self.robot
         n = robot.n
+        _check_joint_lists(sc, robot)
         self.drive = DriveParameters.from_paper(n, **{k: getattr(sc.motor, k) for k in (
             "D", "Kt", "R", "L", "Im", "k", "dm", "Km", "Jm", "Dm", "Kv")})
         robot.model.armature = self.drive.Jm.copy()     # crba gives M + J_m (Eq. 20)
@@ -516,3 +517,23 @@ def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None
         engine: ``native`` (the C++ core, the default) or ``python`` (the reference).
     """
     return Simulation(scenario).run(progress, engine)
+
+
+def _check_joint_lists(sc: Scenario, robot: RobotModel) -> None:
+    """Every per-joint list of the scenario has one value per joint of the robot; else one error
+    that names them all (a scenario written for another arm, run with ``--robot``)."""
+    fields = [(f"motor.{f.name}", getattr(sc.motor, f.name)) for f in dataclasses.fields(sc.motor)]
+    fields += [("ik_seed_q_rad", sc.ik_seed_q_rad), ("initial_q_rad", sc.initial_q_rad)]
+    wrong = [(name, v) for name, v in fields
+             if isinstance(v, (tuple, list)) and len(v) not in (0, robot.n)]
+    if not wrong:
+        return
+    names = ", ".join(name for name, _ in wrong)
+    sizes = sorted({len(v) for _, v in wrong})
+    first, values = wrong[0]
+    example = "[]" if first.endswith("q_rad") else f"{float(values[0]):g}"
+    raise ScenarioError(
+        f"{names}: {' or '.join(map(str, sizes))} values each, but robot "
+        f"'{robot.source.name}' has {robot.n} joints; give {robot.n} values, one number for a "
+        f"motor field (every joint the same) or [] for the angles (the IK decides), e.g. --set "
+        f"{first}={example}")

@@ -89,6 +89,27 @@ def test_a_free_run_does_not_need_its_brace_where_the_scenario_puts_it(tmp_path:
                  "--set", "duration_s=0.2"]) == 0
 
 
+def test_a_scenario_for_another_arm_names_every_per_joint_list_at_once(
+        tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
+    """The UR5 scenario (6 joints) run on the 7-joint xArm: one line naming each list that has
+    the wrong length, with what to give instead; nothing written."""
+    out = tmp_path / "run"
+    rc = main(["simulate", "ur5_table_braced", "--robot", "xarm7", "--brace", "link4",
+               "--hand", "link_eef", "--out", str(out)])
+    err = capfd.readouterr().err.strip()
+    assert rc == 2 and len(err.splitlines()) == 1 and "Traceback" not in err
+    for name in ("motor.k", "motor.dm", "ik_seed_q_rad"):
+        assert name in err
+    assert "6 values each" in err and "has 7 joints" in err and "--set motor.k=30" in err
+    assert not out.exists()
+    # what the message says to do gets past the lists (to the next check, the task's reach)
+    rc = main(["simulate", "ur5_table_braced", "--robot", "xarm7", "--brace", "link4",
+               "--hand", "link_eef", "--set", "motor.k=30", "--set", "motor.dm=0.001",
+               "--set", "ik_seed_q_rad=[]", "--out", str(out)])
+    err = capfd.readouterr().err
+    assert rc == 2 and "values each" not in err and "out of reach" in err
+
+
 def test_errors_show_2d_inputs_as_the_user_wrote_them(capfd: pytest.CaptureFixture[str]) -> None:
     rc = main(["simulate", "fig4_braced", "--set", "hand.initial_m=[0.9,2.5]"])
     err = capfd.readouterr().err
