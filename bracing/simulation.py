@@ -526,8 +526,8 @@ def _check_joint_lists(sc: Scenario, robot: RobotModel) -> None:
     fields += [("ik_seed_q_rad", sc.ik_seed_q_rad), ("initial_q_rad", sc.initial_q_rad)]
     wrong = [(name, v) for name, v in fields
              if isinstance(v, (tuple, list)) and len(v) not in (0, robot.n)]
-    if not wrong:
-        return
+    if not wrong or (len(wrong) == 1 and wrong[0][0].endswith("q_rad")):
+        return   # none, or one list of angles: its own check says "need n angles"
     names = ", ".join(name for name, _ in wrong)
     sizes = sorted({len(v) for _, v in wrong})
     first, values = wrong[0]
