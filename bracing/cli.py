@@ -28,6 +28,7 @@ COMMANDS = {
     "sweep": "bracing.commands.sweep",
     "optimize": "bracing.commands.optimize",
     "brace-map": "bracing.commands.brace_map",
+    "pose": "bracing.commands.pose",
     "reproduce": "bracing.commands.reproduce",
 }
 

@@ -1,0 +1,124 @@
+"""``bracing pose SCENARIO --q Q1,Q2,... [--robot ...] [--brace ...] [--hand ...] [--json]``:
+where the scenario's brace points and hand point are at a joint configuration, and the
+``--set`` overrides that start the scenario there.
+
+For a new arm, a task is easiest to design from a configuration: pick joint angles that look
+right, read off the points, and let the overrides put the brace targets, each brace surface
+(its offset d along the scenario's normal, so n·r = d holds at the point), the hand's start and
+the circle's centre there, with ``initial_q_rad`` the configuration itself (no inverse
+kinematics). Positions are in the scenario's coordinates: 2-D (in-plane horizontal, vertical)
+for a planar arm, else world x, y, z [m]. Nothing is simulated.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:   # numpy and the model load in run(): `bracing --help` imports this module
+    import numpy as np
+
+
+def register(sub: Any) -> None:
+    from bracing.cli import EXIT_STATUS_HELP
+    from bracing.commands.simulate import add_robot_flags
+
+    p = sub.add_parser(
+        "pose", help="where the brace and hand points are at a joint configuration",
+        description="Print the scenario's brace points and hand point [m, scenario coordinates] "
+                    "at the joint angles --q, and the --set overrides that start the scenario "
+                    "there (brace targets and surfaces through the points, the hand and the "
+                    "circle's centre at the hand point, initial_q_rad = --q).",
+        epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("scenario", help="scenario name (see `bracing scenarios`) or TOML/JSON file")
+    p.add_argument("--q", required=True, metavar="Q1,Q2,...",
+                   help="joint angles [rad] (prismatic joints [m]), one per joint of the robot "
+                        "after its locked joints")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario field first, repeatable")
+    add_robot_flags(p)
+    p.add_argument("--json", action="store_true",
+                   help="print the points and the overrides as JSON")
+    p.set_defaults(func=run)
+
+
+def _angles(text: str, n: int, joint_names: list[str], lo: np.ndarray,
+            hi: np.ndarray) -> np.ndarray:
+    import numpy as np
+
+    from bracing.errors import InvalidParameter
+
+    try:
+        values = [float(v) for v in text.replace("[", "").replace("]", "").split(",")]
+    except ValueError:
+        raise InvalidParameter(f"--q: need {n} numbers separated by commas, got '{text}'") from None
+    q = np.asarray(values)
+    if q.shape != (n,) or not np.all(np.isfinite(q)):
+        raise InvalidParameter(f"--q: need {n} finite numbers (joints {', '.join(joint_names)}), "
+                               f"got {len(values)}: '{text}'")
+    out = [j for j in range(n) if not lo[j] - 1e-9 <= q[j] <= hi[j] + 1e-9]
+    if out:
+        j = out[0]
+        raise InvalidParameter(f"--q: joint {j} ('{joint_names[j]}') at {q[j]:.4g} is outside its "
+                               f"limits [{lo[j]:.4g}, {hi[j]:.4g}]")
+    return q
+
+
+def pose_overrides(scenario: Any, theta: np.ndarray) -> dict[str, Any]:
+    """The points of ``scenario``'s robot at ``theta`` and the overrides that start there.
+
+    Returns:
+        ``{"braces": [[...] per brace point], "hand": [...], "overrides": [KEY=VALUE, ...]}``,
+        positions in the scenario's coordinates [m].
+    """
+    import numpy as np
+
+    from bracing.simulation import Simulation
+    from bracing.task import Task
+
+    robot = Simulation._load_robot(scenario)
+    task = Task.build(scenario, robot)
+    q = robot.q_of(theta)
+
+    def shown(r: np.ndarray) -> list[float]:
+        flat = task.plane.to_plane(r) if task.plane is not None else r
+        return [float(x) for x in np.round(flat, 9) + 0.0]
+
+    braces, overrides = [], []
+    for k, fid in enumerate(robot.brace_fids):
+        r = robot.frame_position(q, fid)
+        at = shown(r)
+        braces.append(at)
+        d = float(task.surfaces[k].n @ r) if k < len(task.surfaces) else None
+        overrides += [f"braces.{k}.initial_m={json.dumps(at)}",
+                      f"braces.{k}.target_m={json.dumps(at)}"]
+        if d is not None:
+            overrides.append(f"braces.{k}.surface_offset_m={round(d, 9) + 0.0}")
+    hand = shown(robot.frame_position(q, robot.hand_fid))
+    overrides += [f"hand.initial_m={json.dumps(hand)}", f"target.center_m={json.dumps(hand)}",
+                  f"initial_q_rad={json.dumps([float(x) for x in theta])}"]
+    return {"braces": braces, "hand": hand, "overrides": overrides}
+
+
+def run(args: argparse.Namespace) -> int:
+    from bracing.commands.simulate import robot_overrides
+    from bracing.scenario import load_scenario
+    from bracing.simulation import Simulation
+
+    scenario = load_scenario(args.scenario)
+    scenario = scenario.with_overrides(robot_overrides(args, len(scenario.braces))
+                                       + list(args.overrides))
+    robot = Simulation._load_robot(scenario)
+    lo, hi = robot.position_limits()
+    theta = _angles(args.q, robot.n, list(robot.joint_names), lo, hi)
+    out = pose_overrides(scenario, theta)
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    for k, at in enumerate(out["braces"]):
+        print(f"braces.{k} ({robot.brace_specs[k].label}): {at}")
+    print(f"hand: {out['hand']}")
+    print("start the scenario there with:")
+    print(" ".join(f"--set '{o}'" for o in out["overrides"]))
+    return 0
