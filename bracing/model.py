@@ -473,6 +473,13 @@ class RobotModel:
                 lo[k], hi[k] = self.model.lowerPositionLimit[j], self.model.upperPositionLimit[j]
         return lo, hi
 
+    def first_outside_limits(self, theta: np.ndarray, slack: float = 1e-9) -> int | None:
+        """Index of the first joint whose theta [rad or m] is outside its position limits
+        (by more than ``slack``), or None."""
+        lo, hi = self.position_limits()
+        out = np.flatnonzero(~((lo - slack <= theta) & (theta <= hi + slack)))
+        return int(out[0]) if out.size else None
+
     def velocity_limits(self) -> np.ndarray:
         """URDF velocity limits (n,) [rad/s or m/s] (inf where none)."""
         v = np.asarray(self.model.velocityLimit, dtype=float).copy()

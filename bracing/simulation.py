@@ -210,10 +210,9 @@ class Simulation:
             q0 = np.asarray(sc.initial_q_rad, dtype=float)
             if q0.shape != (robot.n,):
                 raise ScenarioError(f"initial_q_rad: need {robot.n} angles, got {len(q0)}")
-            lo, hi = robot.position_limits()
-            out = [j for j in range(robot.n) if not lo[j] - 1e-9 <= q0[j] <= hi[j] + 1e-9]
-            if out:
-                j = out[0]
+            j = robot.first_outside_limits(q0)
+            if j is not None:
+                lo, hi = robot.position_limits()
                 raise ScenarioError(
                     f"initial_q_rad[{j}]: {q0[j]:.4g} rad is outside the limits "
                     f"[{lo[j]:.4g}, {hi[j]:.4g}] of joint '{robot.joint_names[j]}'")

@@ -234,9 +234,8 @@ class Geometry:
             return arr.copy()
         raise ScenarioError(f"{field_name}: need 2 (planar) or 3 coordinates in m, got {vec}")
 
-    def shown(self, r: np.ndarray) -> list[float]:
-        """A world point as the scenario writes it (2-D for a planar arm), rounded to 0.1 mm,
-        for messages."""
-        if self.plane is not None:
-            return [round(float(x), 4) + 0.0 for x in self.plane.to_plane(r)]
-        return [round(float(x), 4) + 0.0 for x in r]
+    def shown(self, r: np.ndarray, decimals: int = 4) -> list[float]:
+        """A world point as the scenario writes it (2-D for a planar arm), rounded to
+        ``decimals`` places of a metre (0.1 mm by default, for messages)."""
+        flat = self.plane.to_plane(r) if self.plane is not None else r
+        return [round(float(x), decimals) + 0.0 for x in flat]

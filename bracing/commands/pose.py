@@ -19,6 +19,9 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:   # numpy and the model load in run(): `bracing --help` imports this module
     import numpy as np
 
+    from bracing.model import RobotModel
+    from bracing.scenario import Scenario
+
 
 def register(sub: Any) -> None:
     from bracing.cli import EXIT_STATUS_HELP
@@ -43,59 +46,52 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def _angles(text: str, n: int, joint_names: list[str], lo: np.ndarray,
-            hi: np.ndarray) -> np.ndarray:
+def _angles(text: str, robot: RobotModel) -> np.ndarray:
     import numpy as np
 
     from bracing.errors import InvalidParameter
 
+    n = robot.n
     try:
         values = [float(v) for v in text.replace("[", "").replace("]", "").split(",")]
     except ValueError:
         raise InvalidParameter(f"--q: need {n} numbers separated by commas, got '{text}'") from None
     q = np.asarray(values)
     if q.shape != (n,) or not np.all(np.isfinite(q)):
-        raise InvalidParameter(f"--q: need {n} finite numbers (joints {', '.join(joint_names)}), "
-                               f"got {len(values)}: '{text}'")
-    out = [j for j in range(n) if not lo[j] - 1e-9 <= q[j] <= hi[j] + 1e-9]
-    if out:
-        j = out[0]
-        raise InvalidParameter(f"--q: joint {j} ('{joint_names[j]}') at {q[j]:.4g} is outside its "
-                               f"limits [{lo[j]:.4g}, {hi[j]:.4g}]")
+        raise InvalidParameter(f"--q: need {n} finite numbers (joints "
+                               f"{', '.join(robot.joint_names)}), got {len(values)}: '{text}'")
+    j = robot.first_outside_limits(q)
+    if j is not None:
+        lo, hi = robot.position_limits()
+        raise InvalidParameter(f"--q: joint {j} ('{robot.joint_names[j]}') at {q[j]:.4g} is "
+                               f"outside its limits [{lo[j]:.4g}, {hi[j]:.4g}]")
     return q
 
 
-def pose_overrides(scenario: Any, theta: np.ndarray) -> dict[str, Any]:
+def pose_overrides(scenario: Scenario, theta: np.ndarray) -> dict[str, Any]:
     """The points of ``scenario``'s robot at ``theta`` and the overrides that start there.
 
     Returns:
         ``{"braces": [[...] per brace point], "hand": [...], "overrides": [KEY=VALUE, ...]}``,
         positions in the scenario's coordinates [m].
     """
-    import numpy as np
+    from bracing.simulation import cached_robot
+    from bracing.task import Geometry, Task
 
-    from bracing.simulation import Simulation
-    from bracing.task import Task
-
-    robot = Simulation._load_robot(scenario)
+    robot = cached_robot(scenario)
     task = Task.build(scenario, robot)
+    geo = Geometry(robot, task.plane)
     q = robot.q_of(theta)
-
-    def shown(r: np.ndarray) -> list[float]:
-        flat = task.plane.to_plane(r) if task.plane is not None else r
-        return [float(x) for x in np.round(flat, 9) + 0.0]
-
     braces, overrides = [], []
     for k, fid in enumerate(robot.brace_fids):
         r = robot.frame_position(q, fid)
-        at = shown(r)
+        at = geo.shown(r, decimals=9)
         braces.append(at)
-        d = float(task.surfaces[k].n @ r) if k < len(task.surfaces) else None
+        d = float(task.surfaces[k].n @ r)   # the surface n . r = d through the point
         overrides += [f"braces.{k}.initial_m={json.dumps(at)}",
-                      f"braces.{k}.target_m={json.dumps(at)}"]
-        if d is not None:
-            overrides.append(f"braces.{k}.surface_offset_m={round(d, 9) + 0.0}")
-    hand = shown(robot.frame_position(q, robot.hand_fid))
+                      f"braces.{k}.target_m={json.dumps(at)}",
+                      f"braces.{k}.surface_offset_m={round(d, 9) + 0.0}"]
+    hand = geo.shown(robot.frame_position(q, robot.hand_fid), decimals=9)
     overrides += [f"hand.initial_m={json.dumps(hand)}", f"target.center_m={json.dumps(hand)}",
                   f"initial_q_rad={json.dumps([float(x) for x in theta])}"]
     return {"braces": braces, "hand": hand, "overrides": overrides}
@@ -104,14 +100,13 @@ def pose_overrides(scenario: Any, theta: np.ndarray) -> dict[str, Any]:
 def run(args: argparse.Namespace) -> int:
     from bracing.commands.simulate import robot_overrides
     from bracing.scenario import load_scenario
-    from bracing.simulation import Simulation
+    from bracing.simulation import cached_robot
 
     scenario = load_scenario(args.scenario)
     scenario = scenario.with_overrides(robot_overrides(args, len(scenario.braces))
                                        + list(args.overrides))
-    robot = Simulation._load_robot(scenario)
-    lo, hi = robot.position_limits()
-    theta = _angles(args.q, robot.n, list(robot.joint_names), lo, hi)
+    robot = cached_robot(scenario)   # pose_overrides gets the same one
+    theta = _angles(args.q, robot)
     out = pose_overrides(scenario, theta)
     if args.json:
         print(json.dumps(out, indent=2))
