@@ -169,36 +169,34 @@ def _branch(robot: RobotModel, targets: Sequence[IKTarget], theta: np.ndarray, s
     done = 0   # joint 1 sits at the start of the first segment: it turns that segment
     sign = 1.0 if side == "up" else -1.0
     ok, mirror = True, theta.copy()
+
+    def axis_sign(j: int) -> float:   # +1: joint j turns counter-clockwise in the plane
+        return float(np.sign(normal @ jac[3:, model.joints[j].idx_v]))
+
     for t in sorted(targets, key=lambda t: len(_chain_joints(model, t.fid))):
         chain = _chain_joints(model, t.fid)
         end = data.oMf[t.fid].translation
         chord = basis @ (end - start)
         joints = [j for j in chain if j > done]
         mids = [basis @ (data.oMi[j].translation - start) for j in joints]
-        inner = [m for m in mids if float(np.linalg.norm(m)) >= 1e-9]  # not at the start
+        inside = [float(np.linalg.norm(m)) >= 1e-9 for m in mids]   # not at the start
+        inner = [m for m, i in zip(mids, inside, strict=True) if i]
         if any(sign * _cross2(chord, m) <= 1e-9 for m in inner):
             ok = False
-            points = [np.zeros(2), *inner, chord]
             psi = _angle(chord)
-            turn = [2.0 * (psi - _angle(b - a)) for a, b in itertools.pairwise(points)]
+            turn = [2.0 * (psi - _angle(b - a))
+                    for a, b in itertools.pairwise([np.zeros(2), *inner, chord])]
             k_link = 0   # the link that starts at the current point
-            for j, m in zip(joints, mids, strict=True):
-                at_start = float(np.linalg.norm(m)) < 1e-9
-                if not at_start:
-                    k_link += 1
-                if robot.joint_kinds[j - 1] == "prismatic":
-                    continue
-                s_j = float(np.sign(normal @ jac[3:, model.joints[j].idx_v]))
-                before = turn[k_link - 1] if k_link > 0 else 0.0
-                mirror[j - 1] += s_j * (turn[k_link] - before)
-            # the joint at the segment's end (the next segment's first) undoes the last turn
-            nxt = [j for j in range(chain[-1] + 1, model.njoints)
-                   if float(np.linalg.norm(data.oMi[j].translation - end)) < 1e-9
-                   and model.parents[j] == chain[-1]]
-            for j in nxt:
+            for j, i in zip(joints, inside, strict=True):
+                k_link += i
                 if robot.joint_kinds[j - 1] != "prismatic":
-                    s_j = float(np.sign(normal @ jac[3:, model.joints[j].idx_v]))
-                    mirror[j - 1] -= s_j * turn[-1]
+                    before = turn[k_link - 1] if k_link > 0 else 0.0
+                    mirror[j - 1] += axis_sign(j) * (turn[k_link] - before)
+            # the joint at the segment's end (the next segment's first) undoes the last turn
+            for j in range(chain[-1] + 1, model.njoints):
+                if (model.parents[j] == chain[-1] and robot.joint_kinds[j - 1] != "prismatic"
+                        and float(np.linalg.norm(data.oMi[j].translation - end)) < 1e-9):
+                    mirror[j - 1] -= axis_sign(j) * turn[-1]
         start, done = end.copy(), chain[-1]
     turned = [k for k, kind in enumerate(robot.joint_kinds) if kind != "prismatic"]
     mirror[turned] = np.arctan2(np.sin(mirror[turned]), np.cos(mirror[turned]))  # (-pi, pi]
@@ -227,14 +225,13 @@ def _search(robot: RobotModel, targets: Sequence[IKTarget], plane_basis: np.ndar
     found: list[np.ndarray] = []
     least_err = np.inf
     seed_ok = False
-    mirror: list[np.ndarray] = []   # planar: the mirror images of poses on the wrong branch
+    mirror: np.ndarray | None = None   # planar: the image of the last pose on the wrong branch
     for k in range(tries):
-        mirrored = False
+        mirrored = k > 0 and mirror is not None
         if k == 0:
             q0 = q_seed
-        elif mirror:
-            q0 = mirror.pop()
-            mirrored = True
+        elif mirror is not None:
+            q0, mirror = mirror, None
         elif seed_ok:   # look around the seed's solution for a nearer one
             q0 = np.clip(q_seed + rng.normal(scale=0.3, size=len(q_seed)), sample_lo, sample_hi)
         else:
@@ -247,7 +244,7 @@ def _search(robot: RobotModel, targets: Sequence[IKTarget], plane_basis: np.ndar
                 if on_branch:
                     return q, err
                 if not mirrored:   # once: the mirror of a mirror's failure is no news
-                    mirror = [image]
+                    mirror = image
                 continue
             found.append(q)
             seed_ok = seed_ok or k == 0
