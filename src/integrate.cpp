@@ -58,7 +58,6 @@ RosenbrockTableau RosenbrockTableau::ros34pw3() {
 RosenbrockTableau RosenbrockTableau::rodas4() {
   RosenbrockTableau t;
   t.name = "rodas4";
-  t.stages = 6;
   t.gamma = 0.25;
   t.w_method = false;
   t.error_exponent = 0.25;
@@ -82,14 +81,7 @@ RosenbrockTableau RosenbrockTableau::rodas4() {
        0.1170890893206160e+02, 0, 0},
       {0.8083246795921522e+01, -0.7981132988064893e+01, -0.3152159432874371e+02,
        0.1631930543123136e+02, -0.6058818238834054e+01, 0}};
-  for (int i = 0; i < 6; ++i) {
-    t.alpha_sum[i] = alpha[i];
-    t.d[i] = d[i];
-    for (int j = 0; j < 6; ++j) {
-      t.a[i][j] = a[i][j];
-      t.c[i][j] = c[i][j];
-    }
-  }
+  t.set_stages(alpha, d, a, c);
   // y1 = y + sum_{j<5} a_6j u_j + u_6 (stiffly accurate: the 6th stage's point plus u_6);
   // the embedded solution is the 6th stage's point, so the error estimate is u_6
   for (int j = 0; j < 5; ++j) t.m[j] = a[5][j];
@@ -103,7 +95,6 @@ RosenbrockTableau RosenbrockTableau::rodas4() {
 RosenbrockTableau RosenbrockTableau::ros4() {
   RosenbrockTableau t;
   t.name = "ros4";
-  t.stages = 4;
   t.gamma = 0.57282;
   t.w_method = false;
   t.error_exponent = 0.25;
@@ -121,15 +112,10 @@ RosenbrockTableau RosenbrockTableau::ros4() {
                        1.093502252409163};
   const double e[4] = {-0.2815431932141155, -0.07276199124938920, -0.1082196201495311,
                        -1.093502252409163};
+  t.set_stages(alpha, d, a, c);
   for (int i = 0; i < 4; ++i) {
-    t.alpha_sum[i] = alpha[i];
-    t.d[i] = d[i];
     t.m[i] = m[i];
     t.e[i] = e[i];
-    for (int j = 0; j < 4; ++j) {
-      t.a[i][j] = a[i][j];
-      t.c[i][j] = c[i][j];
-    }
   }
   t.new_f[3] = false;  // a_4j = a_3j, alpha_4 = alpha_3: the 4th stage's f is the 3rd's
   return t;

@@ -49,6 +49,22 @@ struct RosenbrockTableau {
   static RosenbrockTableau by_name(const std::string& name);
 
  private:
+  //! The stage times alpha_i, the f_t coefficients d_i and the transformed a, c of an S-stage
+  //! method given in the transformed form (the m and e of the solutions are set by the caller).
+  template <int S>
+  void set_stages(const double (&alpha_in)[S], const double (&d_in)[S],
+                  const double (&a_in)[S][S], const double (&c_in)[S][S]) {
+    static_assert(S <= kMaxStages, "too many stages");
+    stages = S;
+    for (int i = 0; i < S; ++i) {
+      alpha_sum[i] = alpha_in[i];
+      d[i] = d_in[i];
+      for (int j = 0; j < S; ++j) {
+        a[i][j] = a_in[i][j];
+        c[i][j] = c_in[i][j];
+      }
+    }
+  }
   //! From the published (alpha, Gamma, b, bhat) of a 4-stage method.
   void transform4(const double alpha[4][4], const double Gamma[4][4], const double b[4],
                   const double bhat[4]);

@@ -66,6 +66,9 @@ Vec vec(const nb::dict& d, const char* key, long size) {
   return Eigen::Map<const Vec>(a.data(), static_cast<Eigen::Index>(a.shape(0)));
 }
 
+//! A float vector of any length (the length that others are checked against).
+Vec vec(const nb::dict& d, const char* key) { return vec(d, key, -1); }
+
 Vec3 vec3(const nb::dict& d, const char* key) { return vec(d, key, 3); }
 
 Mat3 mat3(const nb::dict& d, const char* key) {
@@ -123,9 +126,8 @@ std::unique_ptr<Problem> parse(const nb::dict& d) {
   pb->joint_unbounded = flags(d, "joint_unbounded", n);
   pb->hand_fid = static_cast<int>(integer(d, "hand_fid"));
   pb->payload_fid = static_cast<int>(integer(d, "payload_fid"));
-  auto st = array<double>(d, "payload_schedule_t_s", {-1});
-  pb->sched_t = vec(d, "payload_schedule_t_s", static_cast<long>(st.shape(0)));
-  pb->sched_m = vec(d, "payload_schedule_kg", static_cast<long>(st.shape(0)));
+  pb->sched_t = vec(d, "payload_schedule_t_s");
+  pb->sched_m = vec(d, "payload_schedule_kg", static_cast<long>(pb->sched_t.size()));
   pb->D = vec(d, "D", n);
   pb->Km = vec(d, "Km", n);
   pb->R = vec(d, "R", n);
@@ -172,9 +174,8 @@ std::unique_ptr<Problem> parse(const nb::dict& d) {
   pb->estimate_initial = number(d, "estimate_initial_kg");
   pb->estimate_max = number(d, "estimate_max_kg");
   pb->online = flags(d, "online", p);
-  auto grid = array<double>(d, "placement_payload_kg", {-1});
-  const long m = static_cast<long>(grid.shape(0));
-  pb->placement_payload = vec(d, "placement_payload_kg", m);
+  pb->placement_payload = vec(d, "placement_payload_kg");
+  const long m = static_cast<long>(pb->placement_payload.size());
   auto ptg = array<double>(d, "placement_target_m", {p, m, 3});
   pb->placement_target.assign(p, std::vector<Vec3>(m));
   for (long k = 0; k < p; ++k)
@@ -185,8 +186,7 @@ std::unique_ptr<Problem> parse(const nb::dict& d) {
   pb->rtol = number(d, "rtol");
   pb->atol = number(d, "atol");
   pb->max_step = number(d, "max_step_s");
-  auto to = array<double>(d, "t_out", {-1});
-  pb->t_out = vec(d, "t_out", static_cast<long>(to.shape(0)));
+  pb->t_out = vec(d, "t_out");
   pb->theta0 = vec(d, "theta0", n);
   pb->finish();
   return pb;
