@@ -10,6 +10,7 @@ its URL read and stopped with Ctrl-C. The ``python`` block runs last, in the sam
 
 from __future__ import annotations
 
+import json
 import re
 import shlex
 import signal
@@ -60,6 +61,7 @@ def test_every_readme_example_runs_as_written(tmp_path: Path) -> None:
     (tmp_path / "maps").symlink_to(REPO / "maps")
     _my_arm(tmp_path / "my_arm.urdf")
     ran = 0
+    printed: dict[str, str] = {}   # a command's line -> its stdout
     for argv in commands():
         if argv[0] == "make":
             if argv[1] == "test":     # this suite
@@ -74,9 +76,11 @@ def test_every_readme_example_runs_as_written(tmp_path: Path) -> None:
                                   timeout=900)
             assert proc.returncode == 0, (argv, proc.stderr[-2000:])
             assert "Traceback" not in proc.stderr
+            printed[" ".join(argv[1:])] = proc.stdout
         ran += 1
     assert ran >= 20
     assert (tmp_path / "results" / "report.md").is_file()
+    _figures_are_this_runs(tmp_path / "results", printed)
     code = blocks("python")[0]
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True,
                           text=True, timeout=300)
@@ -97,3 +101,62 @@ def _serve(argv: list[str], cwd: Path) -> None:
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def _section(title: str) -> str:
+    text = README.read_text()
+    start = text.index(f"## {title}\n")
+    end = text.find("\n## ", start + 1)
+    return text[start:end]
+
+
+def _optimized(printed: dict[str, str], scenario: str, key: str) -> dict:  # type: ignore[type-arg]
+    line = next(k for k in printed if k.startswith(f"optimize {scenario} --vary {key}")
+                and "--json" in k and "pareto" not in k)
+    return json.loads(printed[line])  # type: ignore[no-any-return]
+
+
+def _figures_are_this_runs(results: Path, printed: dict[str, str]) -> None:
+    """The README's figures are the ones this code prints: every row of "Results against the
+    paper" is the report's row of the same quantity, and each number of "Beyond the paper" is
+    one of results.json or of the README's optimize examples, as the README formats it."""
+    report = (results / "report.md").read_text()
+    ours = {}
+    for line in report.splitlines():   # | Quantity | Paper | Ours | Difference | ... |
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+        if len(cells) >= 3:
+            ours[cells[0]] = cells[2]
+    rows = 0
+    for line in _section("Results against the paper").splitlines():
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]]
+        if len(cells) == 4 and cells[0] not in ("quantity", "---"):
+            assert ours.get(cells[0]) == cells[2], (cells[0], cells[2], ours.get(cells[0]))
+            rows += 1
+    assert rows >= 40
+    data = json.loads((results / "results.json").read_text())
+    ran = sum(r["status"] == "ok" for r in data["sweep_grid"])
+    assert f"{ran} of {len(data['sweep_grid'])} sweep points ran" in README.read_text()
+
+    beyond = _section("Beyond the paper")
+    fair, online = data["beyond"]["fair_baseline"], data["beyond"]["online"]
+    want = []
+    for arm in ("planar4r", "ur5"):
+        want += [f"{fair[arm][run]['energy_J']:,.0f} J" for run in ("braced", "free", "free_gc")]
+        want.append(f"{fair[arm]['braced_over_free_gc']:.3f}**")   # ... = 0.093** and **0.039**
+    want += [f"({fair['planar4r']['braced_over_free']:.3f} against",
+             f"RMS {1e3 * fair['planar4r']['free_gc']['rms_hand_error_m']:.0f} mm",
+             f"braced arm's {1e3 * fair['planar4r']['braced']['rms_hand_error_m']:.0f} mm"]
+    want += [f"{online['energy_J'][run]:,.0f} J" for run in ("online", "fixed_0.65", "fixed_0.40")]
+    want += [f"**{100 * online['saving_vs_best_fixed']:.1f} % saving**",
+             f"within {100 * online['estimate_relative_error_from_2s_after_pickup']:.1f} %",
+             f"<= {online['max_fn_error_after_1s_N']:.2f} N"]
+    cell = _optimized(printed, "fig16_base", "braces.0.target_m.0")
+    want += [f"{next(iter(cell['best'].values())):.4f} m",
+             f"E* {cell['objective_value']:,.0f} J in {cell['evaluations']} runs"]
+    grid = min((r for r in data["sweep_grid"] if r["status"] == "ok" and r["yc_m"] == 0.9
+                and r["payload_kg"] == 0.4), key=lambda r: r["E_star_J"])
+    want.append(f"(the 5 cm grid: {grid['yd2_m']:.2f} m, {grid['E_star_J']:,.0f} J)")
+    fnd = _optimized(printed, "ur5_table_braced", "braces.0.fn_desired_N")
+    want.append(f"{fnd['best']['braces.0.fn_desired_N']:.1f} N in {fnd['evaluations']} runs")
+    missing = [w for w in want if w not in beyond]
+    assert not missing, missing
