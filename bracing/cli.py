@@ -15,7 +15,6 @@ import os
 import shutil
 import sys
 from collections.abc import Sequence
-from pathlib import Path
 from typing import NoReturn
 
 from bracing.errors import BracingError
@@ -147,42 +146,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # Python's flush at exit must not raise again
         return ExitStatus.BROKEN_PIPE
-
-
-def check_out_dir(text: str, marker: str, flag: str = "--out") -> Path:
-    """An output folder checked before anything runs (the run then writes it atomically).
-
-    The folder is new, or one an earlier run wrote (it holds ``marker``), or empty: an existing
-    folder is *replaced* whole, so any other folder (a home, a project) is refused. The nearest
-    existing folder above it must be writable.
-
-    Raises:
-        InvalidParameter: naming ``flag`` and why.
-    """
-    from bracing.errors import InvalidParameter
-
-    if not text.strip():
-        raise InvalidParameter(f"{flag}: must be a folder path, got {text!r}")
-    out = Path(text).expanduser()
-    if out.exists() and not out.is_dir():
-        raise InvalidParameter(f"{flag}: '{text}' exists and is not a folder")
-    if out.is_dir():
-        here = Path.cwd().resolve()
-        if out.resolve() == here or out.resolve() in here.parents:
-            raise InvalidParameter(f"{flag}: '{text}' is the current folder or holds it; "
-                                   "give a folder of its own (it is replaced whole)")
-        if any(out.iterdir()) and not (out / marker).is_file():
-            raise InvalidParameter(
-                f"{flag}: '{text}' is a folder with files that no earlier run wrote (no "
-                f"{marker} in it); it would be replaced whole: give a new folder")
-    parent = out.absolute().parent
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir():
-        raise InvalidParameter(f"{flag}: '{text}' is inside '{parent}', which is not a folder")
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise InvalidParameter(f"{flag}: cannot write into '{parent}' (permission denied)")
-    return out
 
 
 def _one_line(message: str) -> str:

@@ -32,3 +32,9 @@ class UnreachableError(BracingError, ValueError):
 
 class SingularBrace(BracingError, ValueError):
     """The brace constraint is singular (no joint moves the brace point along its normal)."""
+
+
+class OutputRefused(InvalidParameter):
+    """An output path a command may not write: a file or folder that `bracing` did not write, a
+    device, a FIFO, a path under a file, or a place where no file can be made (see
+    :mod:`bracing.outputs`). Nothing was written."""

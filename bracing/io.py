@@ -1,7 +1,9 @@
-"""Output folders of a run: ``timeseries.csv``, ``summary.json`` and ``scenario.json``.
+"""Output folders of a run: ``timeseries.csv``, ``summary.json``, ``scenario.json`` and the
+manifest of the three (:data:`bracing.outputs.MANIFEST`).
 
-A folder is written whole or not at all: everything goes into a temporary sibling folder that is
-renamed into place at the end, so a failure leaves no half-written output behind.
+A folder is written whole or not at all (:func:`bracing.outputs.write_folder`): everything goes
+into a temporary sibling folder that is renamed into place at the end, so a failure leaves no
+half-written output behind, and only a folder that a run wrote is ever replaced.
 """
 
 from __future__ import annotations
@@ -9,14 +11,13 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import shutil
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bracing import outputs
 from bracing.errors import BracingError
 
 if TYPE_CHECKING:   # readers (the replay) need no simulator at import time
@@ -59,67 +60,32 @@ def timeseries_columns(result: SimulationResult) -> tuple[list[str], np.ndarray]
 
 
 @contextlib.contextmanager
-def atomic_dir(out_dir: Path, marker: str | None = None) -> Iterator[Path]:
-    """Yield a temporary folder that replaces ``out_dir`` only if the block succeeds.
-
-    Args:
-        out_dir: the folder to write (replaced whole).
-        marker: a file every earlier output of this kind holds (``summary.json``): an existing,
-            non-empty ``out_dir`` without it is refused, so that no other folder is replaced.
-    """
-    out_dir = Path(out_dir)
-    parent = out_dir.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise BracingError(f"--out: '{out_dir}' exists and is not a folder")
-    if (marker is not None and out_dir.is_dir() and any(out_dir.iterdir())
-            and not (out_dir / marker).is_file()):
-        raise BracingError(f"--out: '{out_dir}' is a folder with files that no earlier run "
-                           f"wrote (no {marker} in it); it would be replaced whole: give a new "
-                           "folder")
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", dir=parent))
-    try:
+def atomic_dir(out_dir: str | os.PathLike[str], marker: str | None = None) -> Iterator[Path]:
+    """:func:`bracing.outputs.write_folder` under its earlier name: a run folder (``marker``
+    ``summary.json``) or a reproduction (``results.json``)."""
+    kind = outputs.REPRODUCTION if marker == "results.json" else outputs.RUN
+    with outputs.write_folder(out_dir, kind) as tmp:
         yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    old = None
-    if out_dir.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.old.", dir=parent))
-        os.replace(out_dir, old / "x")
-    os.replace(tmp, out_dir)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 @contextlib.contextmanager
 def atomic_file(path: str | os.PathLike[str]) -> Iterator[Path]:
-    """Yield a temporary path next to ``path``; when the block succeeds the file written there
-    replaces ``path`` in one step (with the mode of a new file), otherwise it is removed: the
-    file is whole or untouched."""
-    out = Path(path).expanduser()
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
-    os.close(fd)
-    tmp = Path(name)
-    try:
+    """:func:`bracing.outputs.write_file` under its earlier name, the kind told by the suffix
+    (.html, .png, .parquet; any other replaces only a missing or empty file)."""
+    kinds = {".html": outputs.HTML, ".png": outputs.PNG, ".parquet": outputs.PARQUET}
+    with outputs.write_file(path, kinds.get(Path(path).suffix.lower(), outputs.NEW_FILE)) as tmp:
         yield tmp
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)   # mkstemp made it 0600
-        os.replace(tmp, out)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
-def write_run(result: SimulationResult, out_dir: str | Path, summary: dict[str, Any] | None = None
-              ) -> Path:
-    """Write ``timeseries.csv``, ``summary.json`` and ``scenario.json`` into ``out_dir``."""
+def write_run(result: SimulationResult, out_dir: str | Path, summary: dict[str, Any] | None = None,
+              *, flag: str = "out_dir") -> Path:
+    """Write ``timeseries.csv``, ``summary.json``, ``scenario.json`` and the manifest of the
+    three into ``out_dir``: a new folder, an empty one, or one a run wrote (see
+    :func:`bracing.outputs.check_folder`; ``flag`` names the path in its messages)."""
     out = Path(out_dir)
     summary = result.summary() if summary is None else summary
     names, table = timeseries_columns(result)
-    with atomic_dir(out, marker="summary.json") as tmp:
+    with outputs.write_folder(out, outputs.RUN, flag) as tmp:
         np.savetxt(tmp / "timeseries.csv", table, delimiter=",", header=",".join(names),
                    comments="", fmt="%.10g")
         (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")

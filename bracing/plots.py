@@ -87,11 +87,12 @@ def _figure(w: float, h: float) -> Figure:
 
 
 def _save(fig: Figure, path: PathLike) -> Path:
-    """Write ``fig`` as PNG, whole or not at all (:func:`bracing.io.atomic_file`)."""
-    from bracing.io import atomic_file
+    """Write ``fig`` as PNG, whole or not at all, over a missing or empty file or a PNG bracing
+    wrote (:func:`bracing.outputs.write_file`; its Software chunk says bracing)."""
+    from bracing.outputs import GENERATOR, PNG, write_file
 
-    with atomic_file(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI)
+    with write_file(path, PNG, "figure") as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": GENERATOR})
     return Path(path)
 
 

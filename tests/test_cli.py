@@ -28,7 +28,7 @@ from bracing.scenario import load_scenario
 
 REPO = Path(__file__).resolve().parent.parent
 EXE = Path(sys.executable).parent / "bracing"
-OUTPUTS = {"timeseries.csv", "summary.json", "scenario.json"}
+OUTPUTS = {"timeseries.csv", "summary.json", "scenario.json", "bracing-manifest.json"}
 HEAVY = ("pinocchio", "numba", "numpy", "scipy", "meshcat", "matplotlib", "dask")
 
 

@@ -25,7 +25,7 @@ import pytest
 import umsgpack
 
 from bracing import cli
-from bracing.errors import BracingError, InvalidFrame, InvalidParameter
+from bracing.errors import BracingError, InvalidFrame, InvalidParameter, OutputRefused
 from bracing.replay import (
     ReplayError,
     ReplayRun,
@@ -342,7 +342,7 @@ def test_write_html_is_atomic(run_dir: Path, tmp_path: Path, monkeypatch) -> Non
         raise OSError(28, "No space left on device")
 
     monkeypatch.setattr(os, "replace", broken_replace)
-    with pytest.raises(ReplayError, match="cannot write"):
+    with pytest.raises(OutputRefused, match="cannot write"):
         write_html(run_dir, target)
     assert target.read_bytes() == before
     assert sorted(p.name for p in target.parent.iterdir()) == ["replay.html"]  # no temp left

@@ -172,11 +172,12 @@ def test_a_store_without_a_record_is_refused_not_reused(
     assert err.endswith("; use another --out or delete the file\n") and err.count("\n") == 1
     assert store.read_bytes() == before and not provenance_path(store).exists()
 
-    provenance_path(store).write_text("{not json")
+    provenance_path(store).write_text("{not json")   # not bracing's: refused, left as it is
     assert bracing_sweep(store) == 2
     err = capsys.readouterr().err
-    assert err.startswith(f"bracing: error: {provenance_path(store)}: not a provenance record")
-    assert err.count("\n") == 1
+    assert err.startswith(f"bracing: error: --out: '{provenance_path(store)}' is a file that "
+                          "bracing did not write")
+    assert err.count("\n") == 1 and provenance_path(store).read_text() == "{not json"
 
 
 def test_the_record_says_what_produced_the_store(made: Path) -> None:
@@ -298,7 +299,8 @@ def test_a_store_without_rows_takes_the_new_settings_and_a_failed_first_run_leav
     points, out = grid((0.3,), ((0.8, 0.5),), (0.0,)), tmp_path / "s.csv"
     out.write_text(",".join(["key", "yd2_m", "yc_m", "zc_m", "payload_kg", "status", "reason",
                              *sweep_points.FIELDS]) + "\n")
-    provenance_path(out).write_text(json.dumps({"stale": True}))  # left by a deleted store
+    provenance_path(out).write_text(json.dumps(            # left by a deleted store
+        {"format": "bracing-sweep-provenance/1", "settings": {"stale": True}}))
     sweep(points, out, provenance={"run": 2})
     assert read_provenance(out)["settings"] == {"run": 2}
     # without provenance, a new store does not keep a record that would vouch for it

@@ -24,7 +24,8 @@ def register(subparsers: Any) -> None:
             "starting there) with the least E*(T) of Eq. 35; write the map as a Parquet file "
             "that BraceMap.load() reads and interpolates."),
     )
-    p.add_argument("--out", metavar="FILE.parquet", required=True, help="the map file")
+    p.add_argument("--out", metavar="FILE.parquet", required=True,
+                   help="the map file: a new or empty file, or a map bracing wrote")
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="also draw y_d2,opt and E*_min against payload per centre")
     p.add_argument("--scenario", metavar="NAME", default="fig16_base",
@@ -98,6 +99,7 @@ def format_map(frame: Any) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Compute, save (and plot) the map; print it; 0 on success."""
+    from bracing import outputs
     from bracing.optimize.brace_map import (
         DEFAULT_CENTERS_Y_M,
         DEFAULT_PAYLOADS_KG,
@@ -110,6 +112,10 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidParameter(f"--out: expected a .parquet file, got {args.out!r}")
     if args.plot is not None and not str(args.plot).lower().endswith(".png"):
         raise InvalidParameter(f"--plot: expected a .png file, got {args.plot!r}")
+    # both outputs before anything is computed: a user's file is refused, not overwritten
+    out = outputs.check_file(args.out, outputs.PARQUET, "--out")
+    if args.plot is not None and outputs.check_file(args.plot, outputs.PNG, "--plot") == out:
+        raise InvalidParameter(f"--plot: {args.plot!r} is the --out file")
     centers = (DEFAULT_CENTERS_Y_M if args.centers_y is None
                else parse_values(args.centers_y, name="--centers-y"))
     payloads = (DEFAULT_PAYLOADS_KG if args.payloads is None
@@ -122,9 +128,9 @@ def run(args: argparse.Namespace) -> int:
         scan=positive_int(args.scan, "--scan"),
         max_evaluations=positive_int(args.max_evaluations, "--max-evaluations"),
         progress=not args.no_progress)
-    brace_map.save(args.out)
+    brace_map.save(args.out, flag="--out")
     if args.plot is not None:
-        brace_map.plot(args.plot)
+        brace_map.plot(args.plot, flag="--plot")
     if args.json:
         rows = _records(brace_map.frame.drop(columns=["history"]))
         print(json.dumps({"out": str(args.out), "provenance": brace_map.provenance,

@@ -61,7 +61,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--max-evaluations", metavar="N", default=None,
                    help="most simulation runs (default 25, 60, 100 for 1, 2, 3 variables)")
     p.add_argument("--plot", metavar="FILE.png", default=None,
-                   help="with --objective pareto: write the front as a PNG")
+                   help="with --objective pareto: write the front as a PNG (a new or empty "
+                        "file, or a PNG bracing wrote)")
     p.add_argument("--json", action="store_true",
                    help="print best, objective_value, evaluations and history as JSON")
     add_executor_arguments(p)
@@ -115,6 +116,10 @@ def run(args: argparse.Namespace) -> int:
         raise InvalidParameter("--plot: applies to --objective pareto only")
     if args.plot is not None and not str(args.plot).lower().endswith(".png"):
         raise InvalidParameter(f"--plot: expected a .png file, got {args.plot!r}")
+    if args.plot is not None:   # before anything runs: a user's file is refused, not overwritten
+        from bracing import outputs
+
+        outputs.check_file(args.plot, outputs.PNG, "--plot")
     scan = positive_int(args.scan, "--scan")
     max_evaluations = positive_int(args.max_evaluations, "--max-evaluations")
     executor = executor_of(args)

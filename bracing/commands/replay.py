@@ -43,7 +43,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("source", metavar="SOURCE",
                    help="output folder of 'bracing simulate', or a scenario name or file")
     p.add_argument("--html", metavar="FILE", type=Path,
-                   help="write a self-contained HTML replay (opens from file://, no server)")
+                   help="write a self-contained HTML replay (opens from file://, no server); "
+                        "a new or empty file, or a page bracing wrote")
     p.add_argument("--serve", action="store_true",
                    help="serve a live meshcat viewer and print its URL; Ctrl-C stops")
     p.add_argument("--host", default=None, metavar="ADDRESS",
@@ -61,7 +62,7 @@ def register(subparsers: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bracing import replay
+    from bracing import outputs, replay
     from bracing.replay.server import LOOPBACK, check_host
 
     if args.html is None and not args.serve:
@@ -71,9 +72,11 @@ def run(args: argparse.Namespace) -> int:
     host = LOOPBACK if args.host is None else check_host(args.host, "--host")
     if args.host is not None and not args.serve:
         raise InvalidParameter("--host: applies to the live viewer; give --serve too")
+    if args.html is not None:   # before anything is simulated
+        outputs.check_file(args.html, outputs.HTML, "--html")
     runs = load_runs(args.source, args.twin, args.overrides, args)
     if args.html is not None:
-        path = replay.write_html(runs, args.html, args.fps)
+        path = replay.write_html(runs, args.html, args.fps, flag="--html")
         print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, "
               f"{' | '.join(r.label for r in runs)})")
     if args.serve:

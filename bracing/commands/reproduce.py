@@ -14,7 +14,9 @@ def register(sub: Any) -> None:
         description="Run Fig. 3-22 of the paper on its 4-link arm and write the figures, "
                     "results.json and report.md (the table 'paper vs this run') into --out. "
                     "The folder appears only when everything is done; an interrupted run resumes "
-                    "its sweep when started again with the same options.",
+                    "its sweep when started again with the same options. An existing --out is "
+                    "replaced only when it is empty or an earlier reproduction (the files its "
+                    "bracing-manifest.json lists, nothing else).",
         epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--out", default="results", metavar="DIR",
                    help="output folder (default: results)")
@@ -30,16 +32,16 @@ def register(sub: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bracing.cli import check_out_dir
+    from bracing import outputs
     from bracing.errors import InvalidParameter
     from bracing.experiments.reproduce import ReproduceSettings, reproduce
 
     if args.workers is not None and args.workers < 1:
         raise InvalidParameter(f"--workers: must be >= 1, got {args.workers}")
-    check_out_dir(args.out, marker="results.json")
+    outputs.check_folder(args.out, outputs.REPRODUCTION, "--out")
     settings = (ReproduceSettings.quick_settings(args.workers, args.engine) if args.quick
                 else ReproduceSettings.full(args.workers, args.engine))
-    results = reproduce(args.out, settings, progress=not args.no_progress)
+    results = reproduce(args.out, settings, progress=not args.no_progress, flag="--out")
     from bracing.report import comparison_rows
 
     print(f"{'quantity':58s} {'paper':>10s} {'ours':>10s} {'rel. diff':>9s}")

@@ -20,7 +20,10 @@ def register(sub: Any) -> None:
         "simulate", help="run one scenario: energy, tracking errors, brace forces",
         description="Simulate a scenario (a name that `bracing scenarios` lists, or a TOML/JSON "
                     "file), print its summary [SI units] and, with --out, write timeseries.csv, "
-                    "summary.json and scenario.json. A folder is written whole or not at all.",
+                    "summary.json, scenario.json and bracing-manifest.json (the list of the "
+                    "files with their SHA-256). A folder is written whole or not at all, and "
+                    "only a new or empty folder or one that a run wrote (its files as its "
+                    "manifest lists them, nothing else) is replaced.",
         epilog=EXIT_STATUS_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("scenario", help="scenario name (see `bracing scenarios`) or TOML/JSON file")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -29,7 +32,8 @@ def register(sub: Any) -> None:
     add_robot_flags(p)
     add_engine_flag(p)
     p.add_argument("--out", metavar="DIR",
-                   help="folder for timeseries.csv, summary.json, scenario.json")
+                   help="folder for timeseries.csv, summary.json, scenario.json (new, empty, "
+                        "or an earlier run's)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     p.add_argument("--quiet", action="store_true", help="no progress line")
     p.set_defaults(func=run)
@@ -140,14 +144,14 @@ def strict_json(value: Any) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bracing.cli import check_out_dir
+    from bracing import outputs
     from bracing.errors import InvalidParameter
     from bracing.io import write_run
     from bracing.scenario import load_scenario
     from bracing.simulation import Simulation
 
-    if args.out is not None:
-        check_out_dir(args.out, marker="summary.json")
+    if args.out is not None:   # before anything runs (written again, checked again, at the end)
+        outputs.check_folder(args.out, outputs.RUN, "--out")
     scenario = load_scenario(args.scenario)
     extra = robot_overrides(args, len(scenario.braces))
     scenario = scenario.with_overrides(extra + list(args.overrides))
@@ -159,7 +163,7 @@ def run(args: argparse.Namespace) -> int:
     summary = strict_json(result.summary())
     if args.out is not None:
         try:
-            write_run(result, args.out, summary)
+            write_run(result, args.out, summary, flag="--out")
         except OSError as exc:   # disk full, permissions changed meanwhile: nothing is left
             raise InvalidParameter(f"--out: cannot write '{args.out}': "
                                    f"{exc.strerror or exc}") from None

@@ -35,6 +35,7 @@ from bracing.sweep import (
     sweep_provenance,
 )
 from bracing.sweep.executors import DASK_CONNECT_TIMEOUT_S
+from bracing.sweep.store import check_store
 
 DEFAULT_SCENARIO = "fig16_base"
 ENGINES = ("native", "python")
@@ -53,8 +54,10 @@ point that cannot run is kept with its status (unreachable, flat, painleve, lift
 error) and reason. Rerunning the same command resumes: finished points are not run again and
 new grid values are added. Next to the CSV, FILE.csv.provenance.json records what produced it
 (scenario after --set, robot and its URDF hash, engine, bracing version); a rerun with other
-settings is refused, so use another --out for them. In Python, bracing.sweep.load(FILE.csv)
-gives the rows as a pandas DataFrame.
+settings is refused, so use another --out for them. --out must be a new or empty file or a
+store that a sweep wrote (its header and record); anything else (a user's file, a folder, a
+device, a FIFO) is refused and left as it is. In Python, bracing.sweep.load(FILE.csv) gives the
+rows as a pandas DataFrame.
 
 The sweep varies the first brace along the floor of a planar arm; a spatial scenario is
 refused (bracing optimize varies any scenario field). Ctrl-C or SIGTERM stops the sweep, keeps
@@ -194,6 +197,7 @@ def run(args: argparse.Namespace) -> int:
     connect_timeout_s = _timeout(args.connect_timeout)
     overrides = overrides_of(args.overrides)
     points = grid(yd2, centers, payloads)
+    check_store(args.out, "--out")   # before anything runs: a user's file is never touched
 
     from bracing.experiments import optimum
 

@@ -12,11 +12,11 @@ from typing import Any
 
 import numpy as np
 
+from bracing import outputs
 from bracing.experiments.beyond import run_beyond
 from bracing.experiments.energy import EnergyExperiment, run_energy
 from bracing.experiments.optimum import CENTERS, FIELDS, evaluate_point
 from bracing.experiments.tracking import STARTS, TrackingExperiment, run_tracking
-from bracing.io import atomic_dir
 
 
 @dataclass(frozen=True)
@@ -80,12 +80,14 @@ def run_sweep_stage(settings: ReproduceSettings, store: Path, progress: bool) ->
                                                  point_fn=evaluate_point))
 
 
-def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool = True
-              ) -> dict[str, Any]:
+def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool = True,
+              *, flag: str = "out_dir") -> dict[str, Any]:
     """Run everything and write figures, ``results.json`` and ``report.md`` into ``out_dir``.
 
     The sweep store (``sweep.csv``) is kept next to ``out_dir`` while running so that an
-    interrupted reproduction resumes its sweep; the folder itself appears only when complete.
+    interrupted reproduction resumes its sweep; the folder itself appears only when complete,
+    with the manifest of its files. ``out_dir`` must be new, empty or an earlier
+    reproduction's (:func:`bracing.outputs.check_folder`; ``flag`` names it in messages).
     """
     from bracing import plots
     from bracing.plots_beyond import all_beyond_figures
@@ -96,7 +98,7 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
     t_all = time.perf_counter()
     timings: dict[str, float] = {}
     store = out.resolve().parent / f".{out.name}.sweep-{'quick' if settings.quick else 'full'}.csv"
-    with atomic_dir(out, marker="results.json") as tmp:
+    with outputs.write_folder(out, outputs.REPRODUCTION, flag) as tmp:
         _stage("energy, Fig. 3-6: braced and free 30 s runs")
         t0 = time.perf_counter()
         en: EnergyExperiment = run_energy(workers=settings.workers, progress=progress,

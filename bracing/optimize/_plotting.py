@@ -19,10 +19,11 @@ def figure(w: float, h: float) -> Figure:
     return _figure(w, h)
 
 
-def save_atomic(fig: Figure, path: str | os.PathLike[str]) -> Path:
-    """Write ``fig`` as PNG to ``path``, whole or not at all (:func:`bracing.io.atomic_file`)."""
-    from bracing.io import atomic_file
+def save_atomic(fig: Figure, path: str | os.PathLike[str], flag: str = "plot") -> Path:
+    """Write ``fig`` as PNG to ``path``, whole or not at all, over a missing or empty file or a
+    PNG bracing wrote (:func:`bracing.outputs.write_file`; ``flag`` names it in messages)."""
+    from bracing.outputs import GENERATOR, PNG, write_file
 
-    with atomic_file(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI)
+    with write_file(path, PNG, flag) as tmp:
+        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": GENERATOR})
     return Path(path)

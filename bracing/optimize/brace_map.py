@@ -224,18 +224,21 @@ class BraceMap:
         self._ok = ok.reshape(shape)
 
     # ----------------------------------------------------------------------------- files
-    def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the map as Parquet (provenance in the metadata), whole or not at all."""
+    def save(self, path: str | os.PathLike[str], *, flag: str = "brace map") -> Path:
+        """Write the map as Parquet (provenance and ``generator`` in the metadata), whole or not
+        at all, over a missing or empty file or a map bracing wrote
+        (:func:`bracing.outputs.write_file`; ``flag`` names the path in messages)."""
         import pyarrow as pa
         import pyarrow.parquet as pq
 
-        from bracing.io import atomic_file
+        from bracing.outputs import GENERATOR, PARQUET, write_file
 
         table = pa.Table.from_pandas(self.frame, preserve_index=False)
         meta = dict(table.schema.metadata or {})
         meta[METADATA_KEY] = json.dumps(self.provenance).encode()
+        meta[b"generator"] = GENERATOR.encode()
         table = table.replace_schema_metadata(meta)
-        with atomic_file(path) as tmp:
+        with write_file(path, PARQUET, flag) as tmp:
             pq.write_table(table, tmp)
         return Path(path)
 
@@ -291,8 +294,9 @@ class BraceMap:
         return float(sum(w * self._yd2[i, j] for i, j, w in corners))
 
     # -------------------------------------------------------------------------------- plot
-    def plot(self, path: str | os.PathLike[str]) -> Path:
-        """A PNG: y_d2,opt [m] against payload per centre (left), E*_min [kJ] (right)."""
+    def plot(self, path: str | os.PathLike[str], *, flag: str = "plot") -> Path:
+        """A PNG: y_d2,opt [m] against payload per centre (left), E*_min [kJ] (right); ``path``
+        as :func:`bracing.outputs.write_file` allows (``flag`` names it in messages)."""
         from bracing.optimize._plotting import figure, save_atomic
 
         fig = figure(10.0, 4.2)
@@ -318,7 +322,7 @@ class BraceMap:
         for ax in (ax_y, ax_e):
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=8)
-        return save_atomic(fig, path)
+        return save_atomic(fig, path, flag)
 
     def __repr__(self) -> str:
         return (f"BraceMap({len(self.centers_y_m)} centres x {len(self.payloads_kg)} payloads "

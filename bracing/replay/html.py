@@ -27,8 +27,9 @@ import meshcat
 import umsgpack
 from meshcat.servers.tree import SceneTree, find_node, walk
 
+from bracing.outputs import GENERATOR, HTML, check_file, write_file
 from bracing.replay.kinematics import DEFAULT_FPS
-from bracing.replay.run import ReplayError, _as_runs
+from bracing.replay.run import _as_runs
 from bracing.replay.scene import ARROW_M_PER_N, build_scene
 
 #: meshcat's mesh-file objects and geometries; their ``data`` is the file's text or bytes
@@ -143,7 +144,7 @@ def _viewer_js() -> str:
 
 _PAGE = """<!DOCTYPE html>
 <html>
-<head><meta charset="utf-8"><title>{title}</title>
+<head><meta charset="utf-8"><meta name="generator" content="{generator}"><title>{title}</title>
 <style>
 body {{ margin: 0; }}
 #meshcat-pane {{ width: 100vw; height: 100vh; overflow: hidden; }}
@@ -209,7 +210,8 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 
 def _static_html(commands: Sequence[bytes], meshes: Sequence[str], title: str) -> str:
     blobs = ",\n".join(f'"{base64.b64encode(c).decode("ascii")}"' for c in commands)
-    return _PAGE.format(title=html.escape(title), viewer_js=_viewer_js(), commands=blobs,
+    return _PAGE.format(title=html.escape(title), generator=html.escape(GENERATOR),
+                        viewer_js=_viewer_js(), commands=blobs,
                         meshes=",\n".join(meshes), ref=MESH_REF)
 
 
@@ -227,27 +229,30 @@ def scene_html(runs: Any, fps: float = DEFAULT_FPS, *, arrow_m_per_n: float = AR
     return recorder.get_scene(title or " | ".join(r.label for r in run_list))
 
 
-def _write_atomic(path: Path, text: str) -> Path:
-    """Write ``text`` to ``path``, whole or not at all (:func:`bracing.io.atomic_file`)."""
-    from bracing.io import atomic_file
-
-    with atomic_file(path) as tmp:
+def _write_atomic(path: Path, text: str, flag: str = "replay") -> Path:
+    """Write ``text`` to ``path``, whole or not at all, and only over a missing or empty file
+    or a page bracing wrote (:func:`bracing.outputs.write_file`)."""
+    with write_file(path, HTML, flag) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(path).expanduser()
 
 
 def write_html(runs: Any, path: str | os.PathLike[str], fps: float = DEFAULT_FPS, *,
-               arrow_m_per_n: float = ARROW_M_PER_N) -> Path:
+               arrow_m_per_n: float = ARROW_M_PER_N, flag: str = "replay") -> Path:
     """Write the static HTML replay to ``path`` (atomically: the file is whole or untouched).
+
+    ``path`` must be new, empty, or a page bracing wrote (its ``<meta name="generator">``);
+    it is checked before the scene is built. ``flag`` names it in messages.
 
     Returns:
         The path written.
+
+    Raises:
+        OutputRefused: ``path`` is not bracing's, or cannot be written.
     """
+    check_file(path, HTML, flag)
     text = scene_html(runs, fps, arrow_m_per_n=arrow_m_per_n)
-    try:
-        return _write_atomic(Path(path), text)
-    except OSError as exc:
-        raise ReplayError(f"replay: cannot write {path} ({exc.strerror or exc})") from None
+    return _write_atomic(Path(path), text, flag)
 
 
 @dataclass(frozen=True, repr=False)

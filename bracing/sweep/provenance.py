@@ -23,7 +23,6 @@ import contextlib
 import hashlib
 import json
 import os
-import uuid
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -31,7 +30,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from bracing.errors import InvalidParameter
+from bracing.outputs import FileKind, read_head, temp_path
 from bracing.sweep.errors import ProvenanceMismatch, SweepError
+
+try:  # the lock on a record's temporary file; absent on Windows
+    import fcntl
+except ImportError:  # pragma: no cover
+    fcntl = None  # type: ignore[assignment]
 
 if TYPE_CHECKING:
     from bracing.sweep.points import SweepPoint
@@ -132,22 +137,42 @@ def read_provenance(store_path: str | os.PathLike[str]) -> dict[str, Any] | None
     )
 
 
-def write_provenance(store_path: str | os.PathLike[str], record: Mapping[str, Any]) -> Path:
-    """Write the record of a store atomically (temporary file, fsync, ``os.replace``)."""
-    path = provenance_path(store_path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+def _is_record(path: Path) -> bool:
+    """Whether a non-empty file is a provenance record (JSON with :data:`FORMAT`)."""
     try:
-        with open(tmp, "x", encoding="utf-8") as handle:
-            json.dump(record, handle, indent=2)
-            handle.write("\n")
+        record = json.loads(read_head(path, 1 << 24))
+    except ValueError:
+        return False
+    return isinstance(record, dict) and record.get("format") == FORMAT
+
+
+#: a provenance record, as :mod:`bracing.outputs` checks it before one is written
+RECORD = FileKind(f'"format": "{FORMAT}"', _is_record)
+
+
+def write_record_bytes(store_path: str | os.PathLike[str], data: bytes) -> Path:
+    """Write ``data`` as the record of a store atomically (a locked temporary file named as
+    :func:`bracing.outputs.temp_path` names them, fsync, ``os.replace``)."""
+    path = Path(os.path.realpath(provenance_path(store_path)))   # a symlinked record stays one
+    tmp = temp_path(path)
+    try:
+        with open(tmp, "xb") as handle:
+            if fcntl is not None:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
-        os.replace(tmp, path)
+            os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(OSError):
             os.unlink(tmp)
         raise
     return path
+
+
+def write_provenance(store_path: str | os.PathLike[str], record: Mapping[str, Any]) -> Path:
+    """Write the record of a store atomically (:func:`write_record_bytes`)."""
+    return write_record_bytes(store_path, (json.dumps(record, indent=2) + "\n").encode("utf-8"))
 
 
 # --------------------------------------------------------------------------------------------

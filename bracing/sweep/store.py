@@ -16,20 +16,23 @@ import io
 import numbers
 import os
 import re
-import uuid
 from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from bracing.errors import InvalidParameter
+from bracing import outputs
+from bracing.errors import InvalidParameter, OutputRefused
 from bracing.sweep.errors import ProvenanceMismatch, SweepError
 from bracing.sweep.points import SweepPoint
 from bracing.sweep.provenance import (
+    RECORD,
     Provenance,
     check_provenance,
     provenance_path,
     read_provenance,
     write_provenance,
+    write_record_bytes,
 )
 
 try:  # advisory locking of the store; absent on Windows, where the lock is skipped
@@ -115,6 +118,58 @@ def _decode_row(columns: Sequence[str], cells: Sequence[str]) -> dict[str, Any]:
     return row
 
 
+def _is_store(path: Path) -> bool:
+    """Whether a non-empty file is a store that bracing wrote: its first line is a store's
+    header, or (a header cut short by a kill) the start of one: its first two column names at
+    least, or less with a provenance record beside it."""
+    head = outputs.read_head(path)
+    line, newline, _ = head.partition(b"\n")
+    base = _format_line(BASE_COLUMNS).rstrip(b"\n")
+    if newline:
+        return tuple(_parse_line(line)[: len(BASE_COLUMNS)]) == BASE_COLUMNS
+    if not (base.startswith(line) or line.startswith(base)):
+        return False
+    return len(line) >= len(b"key,yd2_m,") or os.path.isfile(provenance_path(path))
+
+
+#: a sweep store, as :mod:`bracing.outputs` checks it
+STORE = outputs.FileKind(f"sweep store header {','.join(BASE_COLUMNS[:3])},...",
+                         _is_store)
+
+
+def check_store(path: str | os.PathLike[str], flag: str = "store") -> Path:
+    """Refuse a store path that a sweep may not write; return it resolved (write there).
+
+    Allowed: a missing or empty file, or a store that bracing wrote (its header), with its
+    record path ``FILE.provenance.json`` missing, empty or a provenance record; see
+    :func:`bracing.outputs.check_file` for what else is refused.
+
+    Raises:
+        OutputRefused: naming ``flag``, the path and why.
+    """
+    real = outputs.check_file(path, STORE, flag)
+    outputs.check_file(provenance_path(real), RECORD, flag)
+    return real
+
+
+def _read_bytes(path: Path) -> bytes | None:
+    try:
+        return outputs.read_head(path, 1 << 24)
+    except FileNotFoundError:
+        return None
+
+
+@dataclass
+class _Before:
+    """What :meth:`ResultStore.open` found, to put back when the run fails."""
+
+    created: bool                      # the store file was made by this open
+    made: list[Path]                   # folders made for it
+    store: bytes | None = None         # its bytes when it had no rows
+    record: bytes | None = None        # its record's bytes (None: no record)
+    changed: bool = False              # this open wrote the store
+
+
 class ResultStore:
     """The append-only CSV of a sweep: one line per finished point, written by the parent.
 
@@ -152,6 +207,9 @@ class ResultStore:
         self.fields = fields
         self.columns = BASE_COLUMNS + fields
         self._file: Any = None
+        self._real = self.path  # the file written (symlinks followed), set by open()
+        self._record = provenance_path(self.path)  # its record (symlinks followed)
+        self._before: _Before | None = None
         self._fresh = False  # the store held no rows when opened
         self._appended = 0
         self._wrote_record = False
@@ -161,11 +219,15 @@ class ResultStore:
     def open(self, *, drop_status: Collection[str] = ()) -> dict[str, dict[str, Any]]:
         """Lock the file, read it back and return its rows by key.
 
-        A truncated last line is dropped; rows whose status is in ``drop_status`` (e.g.
-        ``{"error"}`` to retry them) and repeated keys are dropped too. Whenever something is
-        dropped the file is rewritten atomically, so that it holds exactly the returned rows.
+        The file must be missing, empty, or a store that bracing wrote (:func:`check_store`; a
+        symlink is followed and the file it points to is written). A truncated last line is
+        dropped; rows whose status is in ``drop_status`` (e.g. ``{"error"}`` to retry them) and
+        repeated keys are dropped too. Whenever something is dropped the file is rewritten
+        atomically, so that it holds exactly the returned rows.
 
         Raises:
+            OutputRefused: the path is not a store that bracing wrote (a user's file, a folder,
+                a device, a FIFO, a path under a file), or its record's path is not a record.
             SweepError: another sweep holds the file, its header differs from :attr:`columns`, or
                 a line other than the last is malformed.
             ProvenanceMismatch: the file has rows and its provenance record is missing or has
@@ -174,37 +236,57 @@ class ResultStore:
         """
         if self._file is not None:
             raise SweepError(f"{self.path}: the store is already open")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        existed, locked = self.path.exists(), False
-        handle = open(self.path, "a+b")  # noqa: SIM115 - kept open for appends
+        real = check_store(self.path, "sweep store")
+        self._real = real
+        self._record = Path(os.path.realpath(provenance_path(real)))
+        outputs.remove_stale_temporaries(real)
+        outputs.remove_stale_temporaries(self._record)
+        try:
+            made = outputs.make_parents(real.parent)
+            fd, created = outputs.open_regular(real)
+        except OSError as exc:
+            raise OutputRefused(f"sweep store: cannot write '{self.path}' "
+                                f"({exc.strerror or exc})") from None
+        handle = os.fdopen(fd, "a+b")  # kept open for appends
         try:
             self._lock(handle)
-            locked = True
+        except BaseException:
+            handle.close()   # the file is another sweep's now: nothing to undo
+            raise
+        self._before = _Before(created, made)
+        try:
             handle.seek(0)
-            lines, truncated = _split_lines(handle.read())
+            data = handle.read()
+            lines, truncated = _split_lines(data)
             rows, keep, dirty = self._read(lines, drop_status)
             self._fresh = len(lines) <= 1  # nothing computed yet: no settings to protect
+            if self._fresh:  # what a failed run puts back
+                self._before.store = data
+                self._before.record = _read_bytes(self._record)
             self._check_or_write_record()
-            if not lines:  # new, empty, or only a partial header
-                dirty = True
-            if dirty or truncated:
+            if not lines and not truncated:  # new or empty: the header, in this very file
+                handle.write(_format_line(self.columns))
+                handle.flush()
+                os.fsync(handle.fileno())
+                self._before.changed = True
+            elif dirty or truncated:
                 handle = self._rewrite(handle, keep)
+                self._before.changed = True
         except BaseException:
+            self._restore()   # while the lock is held
             handle.close()
-            if not existed and locked:  # this run created the file: leave nothing behind
-                with contextlib.suppress(OSError):
-                    os.unlink(self.path)
             raise
         self._file = handle
         self._appended = 0
         return rows
 
     def _check_or_write_record(self) -> None:
-        record_path = provenance_path(self.path)
+        record_path = self._record
         if self.provenance is None:
             if self._fresh:  # a record left by a deleted store would vouch for this one
                 with contextlib.suppress(FileNotFoundError):
                     os.unlink(record_path)
+                    self._wrote_record = True   # changed: a failed run puts it back
             elif record_path.exists():  # rows appended now would pass for the recorded ones
                 raise ProvenanceMismatch(
                     self.path,
@@ -214,10 +296,33 @@ class ResultStore:
                 )
             return
         if self._fresh:
-            write_provenance(self.path, self.provenance.record(self.path))
+            write_provenance(self._real, self.provenance.record(self._real))
             self._wrote_record = True
             return
-        check_provenance(self.path, read_provenance(self.path), self.provenance)
+        check_provenance(self.path, read_provenance(self._real), self.provenance)
+
+    def _restore(self) -> None:
+        """Put back what :meth:`open` found: remove a store (and the folders) it made, else
+        the bytes of a store that had no rows; the record as it was."""
+        before, self._before = self._before, None
+        if before is None:
+            return
+        real = self._real
+        if before.created:
+            with contextlib.suppress(OSError):
+                os.unlink(real)
+            outputs.remove_made(before.made)
+        elif before.changed and before.store is not None:
+            with contextlib.suppress(OSError), open(real, "r+b") as fh:
+                fh.truncate(0)
+                fh.write(before.store)
+        if self._wrote_record:
+            with contextlib.suppress(OSError):
+                if before.record is None:
+                    os.unlink(self._record)
+                else:
+                    write_record_bytes(real, before.record)
+            self._wrote_record = False
 
     def _lock(self, handle: Any) -> None:
         if fcntl is None:  # pragma: no cover
@@ -229,7 +334,7 @@ class ResultStore:
                 f"{self.path}: another sweep is writing this file; wait for it or choose "
                 f"another output file"
             ) from None
-        if os.fstat(handle.fileno()).st_ino != os.stat(self.path).st_ino:  # replaced meanwhile
+        if os.fstat(handle.fileno()).st_ino != os.stat(self._real).st_ino:  # replaced meanwhile
             raise SweepError(f"{self.path}: another sweep is rewriting this file; try again")
 
     def _read(
@@ -263,7 +368,7 @@ class ResultStore:
 
     def _rewrite(self, old: Any, lines: list[bytes]) -> Any:
         """Write header + lines to a temporary file, lock it, put it in place of ``old``."""
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+        tmp = outputs.temp_path(self._real)
         new = open(tmp, "xb")  # noqa: SIM115 - becomes the append handle
         try:
             if fcntl is not None:
@@ -272,13 +377,13 @@ class ResultStore:
             new.writelines(lines)
             new.flush()
             os.fsync(new.fileno())
-            os.replace(tmp, self.path)
+            os.replace(tmp, self._real)
         except BaseException:
             new.close()
             with contextlib.suppress(OSError):
                 os.unlink(tmp)
             raise
-        _fsync_dir(self.path.parent)
+        _fsync_dir(self._real.parent)
         old.close()
         return new
 
@@ -305,16 +410,13 @@ class ResultStore:
         return _decode_row(self.columns, cells)
 
     def discard_if_unused(self) -> bool:
-        """Close the store and delete it (and the record this store wrote) when it held no rows
-        when opened and none was appended since: a failed first run leaves no file behind.
-        Returns whether the files were deleted."""
+        """Close the store and undo what opening it did when it held no rows then and none was
+        appended since, so that a failed first run leaves things as they were: a store this
+        run made is deleted (with the record it wrote), one that existed (even empty) keeps
+        its bytes and its record. Returns whether the store was undone."""
         if self._file is None or not self._fresh or self._appended:
             return False
-        with contextlib.suppress(OSError):
-            os.unlink(self.path)
-        if self._wrote_record:
-            with contextlib.suppress(OSError):
-                os.unlink(provenance_path(self.path))
+        self._restore()   # while the lock is held
         self.close()
         return True
 
