@@ -7,8 +7,9 @@ JSON; a second strategy writes the mutated scenario as a JSON *file*. Each examp
 command, ``bracing simulate ... --out DIR``, in this process (the file descriptors captured, so
 text a C++ library prints on fd 2 counts too), on a short run (0.1 s), and must end in:
 
-- exit status 0 or 3 with DIR complete (timeseries.csv, summary.json, scenario.json), the
-  summary's ``stop_reason`` null on 0 and set on 3 (with the reason on stderr), or
+- exit status 0 or 3 with DIR complete (timeseries.csv, summary.json, scenario.json and their
+  manifest bracing-manifest.json), the summary's ``stop_reason`` null on 0 and set on 3 (with the
+  reason on stderr), or
 - exit status 2 with exactly one stderr line ``bracing: error: ...`` and no DIR;
 - never a traceback, never a temporary folder left next to DIR, never longer than
   :data:`EXAMPLE_TIMEOUT_S` for one example.
@@ -17,6 +18,9 @@ Fields that set the run's length or step (duration_s, output_dt_s, numerics.max_
 numerics.rtol, numerics.atol) draw valid values only from a range that keeps a run short: a
 valid 1000 s run is slow, not a hang. Every other field draws from the whole range.
 
+A third strategy draws the *output path* of simulate, sweep, brace-map and replay --html (see
+the section "output paths" below): only bracing's own outputs are ever changed.
+
 The examples are derandomized (the same ones on every run, no example database), and
 ``BRACING_PROPERTY_EXAMPLES`` sets how many (default: a number that keeps this file well under a
 minute on 2 cores). A few examples also go through the installed ``bracing`` executable.
@@ -24,11 +28,15 @@ minute on 2 cores). A few examples also go through the installed ``bracing`` exe
 
 from __future__ import annotations
 
+import atexit
 import contextlib
+import hashlib
 import json
 import math
 import os
+import shutil
 import signal
+import stat
 import subprocess
 import sys
 import tempfile
@@ -50,7 +58,7 @@ SHORT = ["--set", "duration_s=0.1"]
 EXAMPLE_TIMEOUT_S = 30.0
 STIFF_TIMEOUT_S = 4.0    # a 0.1 s run takes about 0.03 s here
 N_EXAMPLES = int(os.environ.get("BRACING_PROPERTY_EXAMPLES", "60"))
-OUTPUTS = {"timeseries.csv", "summary.json", "scenario.json"}
+OUTPUTS = {"timeseries.csv", "summary.json", "scenario.json", "bracing-manifest.json"}
 
 PROFILE = settings(max_examples=N_EXAMPLES, derandomize=True, database=None, deadline=None,
                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
@@ -388,3 +396,194 @@ def test_stiff_inputs_end_within_the_bound(stiff: str) -> None:
         argv = simulate_argv(SCENARIO, [stiff], out_dir)
         rc, out, err = run_in_process(argv, STIFF_TIMEOUT_S)
         check_outcome(rc, out, err, out_dir, f"--set {stiff}")
+
+
+# ------------------------------------------------------------------- output paths (issue 14)
+# Hypothesis draws the path a command writes (simulate --out DIR, sweep --out FILE.csv,
+# brace-map --out FILE.parquet, replay --html FILE): missing (also under missing folders), an
+# empty file or folder, a user's file with and without a newline, a folder of user files, an
+# earlier output of bracing (a run folder also with a user's note added), a device node (a
+# mknod'ed /dev/null in the temporary folder as root, else a symlink to /dev/null), a FIFO, a
+# path under a file, a symlink loop, and a symlink to each. The property: no traceback; exit 2
+# (one line) exactly when the path is not bracing's to write, and then nothing changed at all
+# (every entry's type, content hash, link target and device numbers, and no new entry); else
+# exit 0 or 3, and nothing changed outside what the run wrote (the target, and a sweep's record),
+# with no temporary left anywhere.
+
+OUT_COMMANDS = ("simulate", "sweep", "brace-map", "replay")
+OUT_SHORT = ["--set", "duration_s=0.2"]
+FOLDER_KINDS = ("missing", "missing_deep", "empty_file", "user_line", "user_no_newline",
+                "user_folder", "empty_folder", "own", "own_with_note", "device", "fifo",
+                "under_a_file", "loop")
+LINK_TARGETS = ("missing", "empty_file", "user_line", "user_folder", "empty_folder", "own",
+                "device", "fifo")
+ROOT = os.geteuid() == 0
+_TEMPLATES: dict[str, Path] = {}
+_TEMPLATE_ROOT: list[Path] = []
+
+
+def _out_argv(command: str, out: Path, source: Path | None = None) -> list[str]:
+    if command == "simulate":
+        return ["simulate", SCENARIO, "--quiet", "--out", str(out), *OUT_SHORT]
+    if command == "sweep":
+        return ["sweep", "--yd2", "0.5", "--centers", "0.8,0.5", "--payloads", "0",
+                "--workers", "1", "--no-progress", *OUT_SHORT, "--out", str(out)]
+    if command == "brace-map":
+        return ["brace-map", "--centers-y", "0.8", "--payloads", "0", "--scan", "2",
+                "--max-evaluations", "2", "--workers", "1", "--no-progress", *OUT_SHORT,
+                "--out", str(out)]
+    return ["replay", str(source), "--html", str(out)]
+
+
+def _suffix(command: str) -> str:
+    return {"simulate": "", "sweep": ".csv", "brace-map": ".parquet", "replay": ".html"}[command]
+
+
+def _template(command: str) -> Path:
+    """An earlier output of ``command`` (made once per session, in process)."""
+    if command not in _TEMPLATES:
+        if not _TEMPLATE_ROOT:
+            _TEMPLATE_ROOT.append(Path(tempfile.mkdtemp(prefix="bracing-prop-own-")))
+            atexit.register(shutil.rmtree, _TEMPLATE_ROOT[0], True)
+        folder = _TEMPLATE_ROOT[0] / command
+        folder.mkdir()
+        out = folder / f"own{_suffix(command)}"
+        rc, _, err = run_in_process(_out_argv(command, out, _template("simulate")
+                                              if command == "replay" else None))
+        assert rc == 0, err
+        _TEMPLATES[command] = out
+    return _TEMPLATES[command]
+
+
+def _place_own(command: str, at: Path) -> None:
+    own = _template(command)
+    if command == "simulate":
+        shutil.copytree(own, at)
+        return
+    shutil.copyfile(own, at)
+    if command == "sweep":   # the store's record lives beside it
+        shutil.copyfile(own.with_name(own.name + ".provenance.json"),
+                        at.with_name(at.name + ".provenance.json"))
+
+
+def _make(kind: str, at: Path, command: str) -> None:
+    """Put a thing of ``kind`` at ``at`` (its folder exists)."""
+    if kind == "missing":
+        return
+    if kind in ("empty_file", "user_line", "user_no_newline"):
+        at.write_bytes({"empty_file": b"", "user_line": b"my notes\n",
+                        "user_no_newline": b"my notes"}[kind])
+    elif kind == "user_folder":
+        (at / "src").mkdir(parents=True)
+        (at / "summary.json").write_text("{}\n")
+        (at / "src" / "main.c").write_text("int main;\n")
+    elif kind == "empty_folder":
+        at.mkdir()
+    elif kind in ("own", "own_with_note"):
+        _place_own(command, at)
+        if kind == "own_with_note":
+            note = at / "notes.txt" if at.is_dir() else at.with_name("notes.txt")
+            note.write_text("the elbow slipped at 2 s\n")
+    elif kind == "device":
+        if ROOT:
+            os.mknod(at, 0o666 | stat.S_IFCHR, os.makedev(1, 3))
+        else:
+            os.symlink("/dev/null", at)
+    elif kind == "fifo":
+        os.mkfifo(at)
+    elif kind == "loop":
+        os.symlink(at.name, at)
+    else:
+        raise AssertionError(kind)
+
+
+def _replaceable(command: str, kind: str, link_to: str | None) -> bool:
+    """Whether the rules let ``command`` write a path of ``kind`` (a symlink: to ``link_to``)."""
+    target = link_to if kind == "link" else kind
+    mine = {"missing", "missing_deep", "own"}
+    if command == "simulate":
+        return target in mine | {"empty_folder"}
+    return target in mine | {"empty_file", "own_with_note"}
+
+
+def _entries(root: Path) -> dict[str, tuple[str, str]]:
+    """Every entry under ``root`` (not following links): its type and content."""
+    out: dict[str, tuple[str, str]] = {}
+    for dirpath, dirnames, filenames in os.walk(root):
+        for name in dirnames + filenames:
+            p = Path(dirpath) / name
+            st = p.lstat()
+            rel = str(p.relative_to(root))
+            if stat.S_ISLNK(st.st_mode):
+                out[rel] = ("link", os.readlink(p))
+            elif stat.S_ISREG(st.st_mode):
+                out[rel] = ("file", hashlib.sha256(p.read_bytes()).hexdigest())
+            elif stat.S_ISDIR(st.st_mode):
+                out[rel] = ("dir", "")
+            else:
+                out[rel] = (stat.filemode(st.st_mode)[0], str(st.st_rdev))
+    return out
+
+
+@st.composite
+def output_paths(draw: st.DrawFn) -> tuple[str, str, str | None]:
+    """(command, kind of the path, what a symlink points to)."""
+    command = draw(st.sampled_from(OUT_COMMANDS))
+    kind = draw(st.sampled_from((*FOLDER_KINDS, "link", "link")))
+    link_to = draw(st.sampled_from(LINK_TARGETS)) if kind == "link" else None
+    return command, kind, link_to
+
+
+@pytest.mark.slow
+@settings(PROFILE, max_examples=max(8, N_EXAMPLES // 3))
+@given(case=output_paths())
+def test_any_output_path_is_written_only_when_it_is_bracings(case: tuple[str, str, str | None]
+                                                             ) -> None:
+    command, kind, link_to = case
+    event(f"{command} {kind} {link_to or ''}")
+    with tempfile.TemporaryDirectory(prefix="bracing-prop-") as tmp:
+        root = Path(tmp)
+        (root / "notes.txt").write_text("a user's file\n")
+        name = f"target{_suffix(command)}"
+        if kind == "missing_deep":
+            out = root / "new" / "sub" / name
+        elif kind == "under_a_file":
+            out = root / "notes.txt" / name
+        else:
+            out = root / name
+        if kind == "link":
+            pointee = root / f"pointee{_suffix(command)}"
+            _make(link_to or "missing", pointee, command)
+            os.symlink(pointee.name, out)
+            real = pointee
+        else:
+            if kind not in ("missing_deep", "under_a_file"):
+                _make(kind, out, command)
+            real = out
+        source = _template("simulate") if command == "replay" else None
+        before = _entries(root)
+        null_before = os.stat("/dev/null")
+        rc, _, err = run_in_process(_out_argv(command, out, source), 120.0)
+        after = _entries(root)
+        what = f"{command} --out {kind} {link_to or ''}: exit {rc}, {err!r}"
+        assert "Traceback" not in err, what
+        null_after = os.stat("/dev/null")
+        assert stat.S_ISCHR(null_after.st_mode) and null_after.st_rdev == null_before.st_rdev
+        assert not [n for n in after if ".bracing-tmp." in n], f"{what}: temporaries left"
+        if not _replaceable(command, kind, link_to):
+            assert rc == 2, what
+            lines = err.strip().splitlines()
+            assert len(lines) == 1 and lines[0].startswith("bracing: error: "), what
+            assert after == before, f"{what}: changed {set(after.items()) ^ set(before.items())}"
+            return
+        assert rc in (0, 3), what
+        written = str(real.relative_to(root))
+        mine = {written, f"{written}.provenance.json"} if command == "sweep" else {written}
+
+        def is_mine(rel: str) -> bool:
+            return any(rel == m or rel.startswith(m + "/") for m in mine) or (
+                kind == "missing_deep" and rel in ("new", "new/sub"))
+
+        changed = {r for r in before.keys() | after.keys() if before.get(r) != after.get(r)}
+        assert all(is_mine(r) for r in changed), f"{what}: changed {changed - set(mine)}"
+        assert written in after, f"{what}: nothing written"
