@@ -395,6 +395,7 @@ def locked_file(path: Path) -> Iterator[None]:
         holder.wait()
 
 
+@pytest.mark.slow   # four replays of a page, each its own process
 def test_a_killed_replay_leaves_a_partial_that_the_next_run_removes(tmp_path: Path,
                                                                     run_dir: Path) -> None:
     """kill -9 during the write left a hidden partial page (23 MB in the issue); the next run
