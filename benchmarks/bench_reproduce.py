@@ -13,14 +13,14 @@ import tempfile
 import time
 from pathlib import Path
 
-from bracing.experiments.optimum import CENTERS, FIELDS, evaluate_point
-from bracing.experiments.reproduce import ReproduceSettings, reproduce
+from bracing.experiments.optimum import FIELDS, evaluate_point
+from bracing.paper import CENTERS, YD2_M
+from bracing.reproduce import ReproduceSettings, reproduce
 from bracing.sweep import grid, run_sweep
 
 
 def sweep_seconds(workers: int, folder: Path) -> float:
-    points = grid(tuple(round(0.20 + 0.05 * k, 2) for k in range(17)), tuple(CENTERS.values()),
-                  (0.6,))
+    points = grid(YD2_M, tuple(CENTERS.values()), (0.6,))
     store = folder / f"bench-{workers}.csv"
     t0 = time.perf_counter()
     run_sweep(points, evaluate_point, store, workers=workers, fields=FIELDS, progress=False,

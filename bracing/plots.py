@@ -36,12 +36,15 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib import cm, colors
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.transforms import blended_transform_factory
 
+from bracing import canvas
 from bracing.metrics import energy, hand_error
-from bracing.sweep import PAPER_YD2_M
+from bracing.paper import CENTERS, YD2_M, center_name, energy_figure
+from bracing.paper import OPTIMUM as PAPER_OPTIMUM
+from bracing.paper import PAYLOADS_KG as PAYLOADS_KG
+from bracing.paper import TRACKING as PAPER_TRACKING
 from bracing.sweep.table import finite_or_none
 
 if TYPE_CHECKING:
@@ -74,25 +77,17 @@ FREE_SET_COLORS = {"a": "#f4a582", "b": "#e0605a", "c": "#b2182b"}
 #: markers of the points of a sweep that did not run, by status
 REASON_MARKERS = {"unreachable": "x", "flat": "v", "painleve": "s", "lift_off": "^",
                   "diverged": "D"}
-#: first figure number of Fig. 16-22 and their payloads [kg]
-PAYLOADS_KG = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
-DPI = 150
+DPI = canvas.DPI
 
 
 # ------------------------------------------------------------------------------------ helpers
 def _figure(w: float, h: float) -> Figure:
-    fig = Figure(figsize=(w, h), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
+    return canvas.figure(w, h)
 
 
 def _save(fig: Figure, path: PathLike) -> Path:
-    """Write ``fig`` as PNG, whole or not at all (:func:`bracing.io.atomic_file`)."""
-    from bracing.io import atomic_file
-
-    with atomic_file(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI)
-    return Path(path)
+    """Write ``fig`` as PNG, whole or not at all (:func:`bracing.canvas.save_png`)."""
+    return canvas.save_png(fig, path, DPI)
 
 
 def _mode_color(result: SimulationResult) -> str:
@@ -112,12 +107,7 @@ def _cmap(name: str) -> colors.Colormap:
 
 
 def _center_name(yc: float, zc: float) -> str:
-    from bracing.experiments.optimum import CENTERS
-
-    for name, (y, z) in CENTERS.items():
-        if abs(y - yc) < 1e-6 and abs(z - zc) < 1e-6:
-            return name
-    return f"({yc:g}, {zc:g})"
+    return center_name(yc, zc)
 
 
 def _center_color(name: str, k: int) -> Any:
@@ -125,10 +115,7 @@ def _center_color(name: str, k: int) -> Any:
 
 
 def _fig_number(payload_kg: float) -> int | None:
-    for k, m in enumerate(PAYLOADS_KG):
-        if abs(m - payload_kg) < 1e-6:
-            return 16 + k
-    return None
+    return energy_figure(payload_kg)
 
 
 def _circle(center: Sequence[float], radius: float, k: int = 200) -> tuple[np.ndarray, np.ndarray]:
@@ -430,8 +417,7 @@ def fig11_13_convergence(exp_tracking: TrackingExperiment, path: PathLike,
     bound dashed. (Fig. 12) e_12(t) braced; (Fig. 13) the same on a log axis with the paper's
     5.8e-5 m bound. The dotted vertical line is t = ``after_s``.
     """
-    from bracing.experiments.tracking import PAPER
-
+    PAPER = PAPER_TRACKING
     exp = exp_tracking
     fig = _figure(10.0, 7.0)
     axs = fig.subplots(2, 2)
@@ -559,9 +545,9 @@ def fig14_15_setup(path: PathLike, yd2_m: float = 0.4, fig15_center: str = "A",
     cy, cz = _circle(c15, 0.2)
     ax15.plot(cy, cz, "--", color=TARGET_COLOR, lw=1.0,
               label=f"target, case {fig15_center} ({c15[0]:g}, {c15[1]:g}) m")
-    shades = [_cmap("viridis")(x) for x in np.linspace(0.0, 0.9, len(PAPER_YD2_M))]
+    shades = [_cmap("viridis")(x) for x in np.linspace(0.0, 0.9, len(YD2_M))]
     failed: dict[str, list[int]] = {}
-    for k, y in enumerate(PAPER_YD2_M):
+    for k, y in enumerate(YD2_M):
         sim, why = _setup_pose(y, c15, robot, scenario)
         label_y = -0.07 if k % 2 == 0 else -0.12
         ax15.annotate(f"w{k + 1}", (y, label_y), ha="center", fontsize=6, color=shades[k],
@@ -615,9 +601,7 @@ def fig16_22_energy(rows: Iterable[Mapping[str, Any]], payload_kg: float, path: 
     star (its value in the legend), the top axis names w1..w17, the paper's minimum (case A,
     Sec. 4.6) is a black diamond. Points that did not run (status != "ok") sit as markers on
     the bottom axis, one marker shape per reason (legend), coloured by centre."""
-    from bracing.experiments.optimum import PAPER as _PAPER
-
-    PAPER: dict[str, Any] = dict(_PAPER)
+    PAPER: dict[str, Any] = dict(PAPER_OPTIMUM)
     rows = [r for r in rows if abs(float(r["payload_kg"]) - payload_kg) < 1e-6]
     num = _fig_number(payload_kg)
     fig = _figure(10.5, 4.8)
@@ -675,7 +659,7 @@ def fig16_22_energy(rows: Iterable[Mapping[str, Any]], payload_kg: float, path: 
     ax.grid(alpha=0.3)
     ax.set_xlim(0.15, 1.05)
     top = ax.secondary_xaxis("top")
-    top.set_xticks(list(PAPER_YD2_M), [f"w{k + 1}" for k in range(len(PAPER_YD2_M))],
+    top.set_xticks(list(YD2_M), [f"w{k + 1}" for k in range(len(YD2_M))],
                    fontsize=6)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
@@ -690,9 +674,7 @@ def optimum_summary(table_rows: Iterable[Mapping[str, Any]], path: PathLike) -> 
     [kJ] (right) over the payload M [kg], ours per centre A, B, C against the paper's values
     (case A; at M = 0 the paper's optimal y_d2 for B and C too). Our curves are dodged by
     ±0.012 kg so that equal values stay visible."""
-    from bracing.experiments.optimum import PAPER as _PAPER
-
-    PAPER: dict[str, Any] = dict(_PAPER)
+    PAPER: dict[str, Any] = dict(PAPER_OPTIMUM)
     groups: dict[str, list[Mapping[str, Any]]] = {}
     for r in table_rows:
         yc, zc = (float(v) for v in r["center"])
@@ -716,8 +698,6 @@ def optimum_summary(table_rows: Iterable[Mapping[str, Any]], path: PathLike) -> 
     for name, yd2 in PAPER["yd2_opt_0kg_m"].items():
         if name == "A":
             continue
-        from bracing.experiments.optimum import CENTERS
-
         ax_s.plot(0.0, CENTERS[name][0] - yd2, "D", color=_center_color(name, 0), mfc="none",
                   ms=10 + 3 * (name == "C"), label=f"paper, case {name} (M = 0)")
     ax_e.plot(M, np.asarray(PAPER["E_min_J"]) / 1e3, "D--", color=PAPER_COLOR, mfc="none",

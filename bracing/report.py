@@ -30,10 +30,10 @@ from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from bracing.experiments.energy import PAPER as ENERGY_PAPER
-from bracing.experiments.optimum import CENTERS
-from bracing.experiments.optimum import PAPER as OPTIMUM_PAPER
-from bracing.experiments.tracking import PAPER as TRACKING_PAPER
+from bracing.paper import CENTERS
+from bracing.paper import ENERGY as ENERGY_PAPER
+from bracing.paper import OPTIMUM as OPTIMUM_PAPER
+from bracing.paper import TRACKING as TRACKING_PAPER
 
 #: columns of :func:`comparison_rows`, in the order of the markdown table
 COLUMNS = ("quantity", "paper", "ours", "difference", "relative_difference", "unit", "note")

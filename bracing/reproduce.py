@@ -14,9 +14,10 @@ import numpy as np
 
 from bracing.experiments.beyond import run_beyond
 from bracing.experiments.energy import EnergyExperiment, run_energy
-from bracing.experiments.optimum import CENTERS, FIELDS, evaluate_point
+from bracing.experiments.optimum import FIELDS, evaluate_point
 from bracing.experiments.tracking import STARTS, TrackingExperiment, run_tracking
 from bracing.io import atomic_dir
+from bracing.paper import CENTERS, PAYLOADS_KG, YD2_M
 
 
 @dataclass(frozen=True)
@@ -47,10 +48,8 @@ class ReproduceSettings:
 
     @classmethod
     def full(cls, workers: int | None = None, engine: str | None = None) -> ReproduceSettings:
-        return cls(False, tuple(range(9)), 30.0,
-                   tuple(round(0.20 + 0.05 * k, 2) for k in range(17)),
-                   tuple(CENTERS.values()), tuple(round(0.2 * k, 1) for k in range(7)), 30.0,
-                   workers, engine)
+        return cls(False, tuple(range(9)), 30.0, YD2_M, tuple(CENTERS.values()), PAYLOADS_KG,
+                   30.0, workers, engine)
 
     @classmethod
     def quick_settings(cls, workers: int | None = None,

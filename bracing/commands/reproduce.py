@@ -32,7 +32,7 @@ def register(sub: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     from bracing.cli import check_out_dir
     from bracing.errors import InvalidParameter
-    from bracing.experiments.reproduce import ReproduceSettings, reproduce
+    from bracing.reproduce import ReproduceSettings, reproduce
 
     if args.workers is not None and args.workers < 1:
         raise InvalidParameter(f"--workers: must be >= 1, got {args.workers}")

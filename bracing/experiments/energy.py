@@ -10,12 +10,11 @@ import numpy as np
 
 from bracing.experiments.common import run_scenarios
 from bracing.metrics import energy, hand_error
+from bracing.paper import ENERGY as PAPER  # what the paper says (Sec. 4.2)
 from bracing.result import SimulationResult
 from bracing.scenario import load_scenario
 
-#: what the paper says (Sec. 4.2): E braced / E free "by one tenth", i1 "about one tenth",
-#: v1 "about one seventh"
-PAPER = {"energy_ratio": 0.1, "i1_ratio": 0.1, "v1_ratio": 1 / 7}
+__all__ = ["PAPER", "EnergyExperiment", "run_energy"]
 
 
 @dataclass

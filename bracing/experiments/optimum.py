@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bracing import paper
 from bracing.errors import BracingError, InvalidParameter, SingularBrace, UnreachableError
 from bracing.ik import chain_reach
 from bracing.metrics import energy_between, hand_error
@@ -24,16 +25,8 @@ if TYPE_CHECKING:
 
 #: result fields of :func:`evaluate_point`
 FIELDS = ("E_star_J", "E_total_J", "rms_hand_error_m", "mean_fn_N", "wall_time_s")
-#: centres of Eq. 36
-CENTERS = {"A": (0.8, 0.5), "B": (0.9, 0.5), "C": (1.0, 0.5)}
-#: Sec. 4.6: optimal S = y_c - y_d2 and minimum E* per payload (case A), optimal y_d2 at 0 kg
-PAPER = {
-    "payload_kg": [0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2],
-    "S_opt_m": [0.40, 0.35, 0.30, 0.25, 0.20, 0.15, 0.15],
-    "E_min_J": [800.0, 1100.0, 1600.0, 2000.0, 2500.0, 3100.0, 3800.0],
-    "yd2_opt_0kg_m": {"A": 0.4, "B": 0.5, "C": 0.6},
-    "E_range_A_J": {0.0: 2500.0, 1.2: 12500.0},
-}
+#: centres of Eq. 36 and what the paper reports of Sec. 4.6 (:mod:`bracing.paper`)
+CENTERS, PAPER = paper.CENTERS, paper.OPTIMUM
 
 
 def point_overrides(point: SweepPoint) -> list[str]:

@@ -12,6 +12,7 @@ import numpy as np
 
 from bracing.experiments.common import run_scenarios
 from bracing.metrics import bound_after, hand_error, pair_error, settle_time
+from bracing.paper import TRACKING as PAPER  # Sec. 4.5: the bounds after 3 s
 from bracing.result import SimulationResult
 from bracing.scenario import load_scenario
 
@@ -25,8 +26,6 @@ STARTS: tuple[tuple[float, float], ...] = (
 FREE_GAINS: dict[str, tuple[float, float]] = {"a": (100.0, 33.0), "b": (200.0, 66.0),
                                               "c": (300.0, 100.0)}
 BRACED_GAINS = (300.0, 100.0)
-#: Sec. 4.5: free e_ij < 0.019 m after 3 s, braced e_12 < 5.8e-5 m after 3 s
-PAPER = {"free_bound_m": 0.019, "braced_bound_m": 5.8e-5, "after_s": 3.0}
 
 
 @dataclass

@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from bracing import paper
 from bracing.errors import BracingError, InvalidParameter
 from bracing.optimize.evaluate import DEFAULT_ENGINE
 from bracing.optimize.executor import Executor
@@ -42,12 +43,12 @@ if TYPE_CHECKING:
 DEFAULT_SCENARIO = "fig16_base"
 #: the keys the map varies: the brace target y_d2, the elbow starting there (Sec. 4.6)
 YD2_KEYS = ("braces.0.target_m.0", "braces.0.initial_m.0")
-#: the paper's range of y_d2 [m]
-DEFAULT_YD2_RANGE_M = (0.2, 1.0)
-#: default centres y_c [m] (at z_c = 0.5 m) and payloads [kg]
+#: the paper's range of y_d2 [m] (Fig. 15: w1 to w17)
+DEFAULT_YD2_RANGE_M = (paper.YD2_M[0], paper.YD2_M[-1])
+#: default centres y_c [m] (at z_c = 0.5 m) and the paper's payloads [kg] (Fig. 16-22)
 DEFAULT_CENTERS_Y_M = (0.8, 0.85, 0.9, 0.95, 1.0)
 DEFAULT_CENTER_Z_M = 0.5
-DEFAULT_PAYLOADS_KG = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
+DEFAULT_PAYLOADS_KG = paper.PAYLOADS_KG
 #: Parquet metadata key of the provenance
 METADATA_KEY = b"bracing.map"
 COLUMNS = ("center_y_m", "center_z_m", "payload_kg", "yd2_opt_m", "S_opt_m", "E_star_min_J",
@@ -293,7 +294,7 @@ class BraceMap:
     # -------------------------------------------------------------------------------- plot
     def plot(self, path: str | os.PathLike[str]) -> Path:
         """A PNG: y_d2,opt [m] against payload per centre (left), E*_min [kJ] (right)."""
-        from bracing.optimize._plotting import figure, save_atomic
+        from bracing.canvas import figure, save_atomic
 
         fig = figure(10.0, 4.2)
         ax_y, ax_e = fig.subplots(1, 2)

@@ -63,7 +63,7 @@ class ParetoResult:
     def plot(self, path: str | os.PathLike[str]) -> Path:
         """A PNG of RMS hand error [mm] against E* [J]: every feasible point, the front joined
         and labelled with its values. Written whole or not at all."""
-        from bracing.optimize._plotting import figure, save_atomic
+        from bracing.canvas import figure, save_atomic
 
         fig = figure(7.0, 5.0)
         ax = fig.add_subplot()

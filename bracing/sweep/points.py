@@ -14,6 +14,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from bracing import paper
 from bracing.errors import InvalidParameter
 
 #: Decimals of the coordinates in a point's key: 1 mm for positions, 1 g for payloads.
@@ -136,11 +137,11 @@ def _check_unique(points: Sequence[SweepPoint]) -> None:
 
 
 #: The paper's brace positions yd2: 0.20 to 1.00 m in steps of 0.05 m (17 values).
-PAPER_YD2_M: tuple[float, ...] = tuple(round(0.20 + 0.05 * i, 12) for i in range(17))
+PAPER_YD2_M: tuple[float, ...] = paper.YD2_M
 #: The paper's target centres A, B, C (yc, zc) [m].
-PAPER_CENTERS_M: tuple[tuple[float, float], ...] = ((0.8, 0.5), (0.9, 0.5), (1.0, 0.5))
+PAPER_CENTERS_M: tuple[tuple[float, float], ...] = tuple(paper.CENTERS.values())
 #: The paper's payloads: 0 to 1.2 kg in steps of 0.2 kg (7 values).
-PAPER_PAYLOADS_KG: tuple[float, ...] = tuple(round(0.2 * i, 12) for i in range(7))
+PAPER_PAYLOADS_KG: tuple[float, ...] = paper.PAYLOADS_KG
 
 
 def paper_grid() -> list[SweepPoint]:
