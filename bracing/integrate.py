@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
+
+from bracing.problem import IntegratorStats
 
 # Dormand-Prince 5(4) tableau
 _C = (0.0, 1 / 5, 3 / 10, 4 / 5, 8 / 9, 1.0, 1.0)
@@ -44,15 +45,7 @@ class StepCollapse(Exception):
     """The adaptive step fell below its minimum: the solution diverges or is too stiff."""
 
 
-@dataclass
-class IntegratorStats:
-    """Counters of one integration: accepted and rejected steps, right-hand-side evaluations,
-    Jacobian evaluations (0 for this explicit method)."""
-
-    steps: int = 0
-    rejected: int = 0
-    evaluations: int = 0
-    jacobians: int = 0
+__all__ = ["IntegratorStats", "StepCollapse", "dopri5"]
 
 
 def dopri5(

@@ -389,6 +389,17 @@ class Samples:
     wall_time_s: float = 0.0
 
 
+@dataclass
+class IntegratorStats:
+    """Counters of one integration: accepted and rejected steps, right-hand-side evaluations,
+    Jacobian evaluations (0 for an explicit method), as :class:`Samples` carries them."""
+
+    steps: int = 0
+    rejected: int = 0
+    evaluations: int = 0
+    jacobians: int = 0
+
+
 #: an engine: ``run(problem, progress) -> Samples``; progress(t [s]) may be called as it goes
 Engine = Callable[[Problem, Callable[[float], None] | None], Samples]
 

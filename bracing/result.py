@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from bracing.integrate import IntegratorStats
+from bracing.problem import IntegratorStats
 from bracing.scenario import Scenario
 
 if TYPE_CHECKING:

@@ -25,10 +25,9 @@ from bracing.constraint import BraceConstraint
 from bracing.dynamics import CoupledDynamics
 from bracing.errors import InvalidFrame, ScenarioError, SingularBrace, UnreachableError
 from bracing.ik import IKTarget, chain_reach, solve_initial_pose
-from bracing.integrate import IntegratorStats
 from bracing.model import LWA, BracePointSpec, RobotModel
 from bracing.motor import DriveParameters
-from bracing.problem import Problem, Samples
+from bracing.problem import IntegratorStats, Problem, Samples
 from bracing.result import SimulationResult
 from bracing.scenario import SCENARIO_DIR, Scenario
 from bracing.task import Geometry, Task
