@@ -375,7 +375,7 @@ class Simulation:
         """Brace k's targets per payload from an optimal-brace map (``bracing brace-map``): the
         map's y_d2 for this run's circle centre, on the brace's surface at its target's height."""
         from bracing.errors import BracingError
-        from bracing.optimize.brace_map import BraceMap
+        from bracing.brace_map import BraceMap
 
         plane = self.task.plane
         if plane is None:
