@@ -3,6 +3,10 @@
 
 Pinocchio supplies M(q), h(q, dq) + g(q), frame Jacobians and the classical drift terms; the motor
 inertia J_m of Eq. 20 is carried as the model's ``armature`` so that ``crba`` returns M + J_m.
+
+Two parts, as Crocoddyl splits a model from its data: :class:`ParsedRobot` is the URDF parsed
+once with its frames (shared by the runs of a study, never changed), and :class:`RobotModel` is
+one run's robot, its payload and armature given as values on its own copy of the model.
 """
 
 from __future__ import annotations
@@ -213,19 +217,228 @@ def _joint_kinds(model: pin.Model, robot_name: str) -> tuple[str, ...]:
     return tuple(kinds)
 
 
+def _read_urdf(src: RobotSource) -> str:
+    try:
+        return src.urdf_path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise InvalidURDF(f"robot: cannot read {src.urdf_path}: {exc.strerror}") from None
+    except UnicodeDecodeError:
+        raise InvalidURDF(f"robot: {src.urdf_path} is not a URDF (not UTF-8 text)") from None
+
+
+def _load_model(src: RobotSource, payload_frame: str | None, locked_joints: Sequence[str],
+                load_visuals: bool) -> tuple[pin.Model, pin.GeometryModel | None]:
+    """The checked URDF as a Pinocchio model (locked joints removed), its reference
+    configurations from the SRDF, and its visual geometry when asked."""
+    xml = _read_urdf(src)
+    check_urdf_inertias(xml, allow_zero=(payload_frame or DEFAULT_PAYLOAD_FRAME,))  # urdfdom prints
+    try:
+        with _quiet_stderr():
+            model = pin.buildModelFromXML(xml)
+    except (ValueError, RuntimeError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InvalidURDF(f"robot: URDF '{src.name}' does not parse: {msg}") from None
+    if src.srdf_path is not None:
+        with contextlib.suppress(Exception), _quiet_stderr():
+            pin.loadReferenceConfigurations(model, str(src.srdf_path), False)
+
+    def visuals(m: pin.Model) -> pin.GeometryModel:
+        return pin.buildGeomFromUrdf(m, str(src.urdf_path), pin.GeometryType.VISUAL,
+                                     package_dirs=[str(p) for p in src.package_dirs])
+
+    if not locked_joints:
+        return model, (visuals(model) if load_visuals else None)
+    ids = []
+    for jn in locked_joints:
+        if not model.existJointName(jn):
+            names = [n for n in model.names[1:]]
+            raise InvalidFrame(f"locked_joints: no joint '{jn}'; joints are {names}")
+        ids.append(model.getJointId(jn))
+    q_lock = pin.neutral(model)
+    if load_visuals:
+        reduced, vis = pin.buildReducedModel(model, visuals(model), ids, q_lock)
+        return reduced, vis
+    return pin.buildReducedModel(model, ids, q_lock), None
+
+
+def _frame_id(model: pin.Model, robot_name: str, name: str, field: str) -> int:
+    if not isinstance(name, str) or not model.existFrame(name):
+        raise InvalidFrame(
+            f"{field}: no frame '{name}' in robot '{robot_name}'; "
+            f"frames are {_frame_names(model)}")
+    return int(model.getFrameId(name))
+
+
+def _hand_frame(model: pin.Model, robot_name: str, hand_frame: str,
+                hand_point_m: Sequence[float]) -> int:
+    """The hand point's frame id; a non-zero offset adds the frame ``hand_point``."""
+    fid = _frame_id(model, robot_name, hand_frame, "hand_frame")
+    offset = np.asarray(hand_point_m, dtype=float)
+    if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+        raise InvalidParameter(f"hand.point_m: need 3 finite numbers in m, got {hand_point_m}")
+    if np.any(offset != 0.0):
+        hf = model.frames[fid]
+        fid = int(model.addFrame(pin.Frame(
+            "hand_point", hf.parentJoint, fid, hf.placement * pin.SE3(np.eye(3), offset),
+            pin.FrameType.OP_FRAME)))
+    if model.frames[fid].parentJoint == 0:
+        raise InvalidFrame(f"hand_frame: '{hand_frame}' is on the fixed base; no joint moves it")
+    return fid
+
+
+def _brace_frame(model: pin.Model, robot_name: str, spec: BracePointSpec, k: int) -> int:
+    """The frame id of brace point k (r_i of Eq. 3): an existing frame, or a frame added on a
+    link at an offset [m]."""
+    if (spec.frame is None) == (spec.link is None):
+        raise InvalidParameter(f"braces[{k}]: give either 'frame' or 'link' (with 'point_m')")
+    offset = np.asarray(spec.point_m, dtype=float)
+    if offset.shape != (3,) or not np.all(np.isfinite(offset)):
+        raise InvalidParameter(
+            f"braces[{k}].point_m: need 3 finite numbers in m, got {list(spec.point_m)}")
+    if spec.frame is not None:
+        fid = _frame_id(model, robot_name, spec.frame, f"braces[{k}].frame")
+        if np.any(offset != 0.0):   # a point offset from an existing frame
+            ff = model.frames[fid]
+            fid = model.addFrame(pin.Frame(
+                f"brace{k}_{spec.frame}", ff.parentJoint, fid,
+                ff.placement * pin.SE3(np.eye(3), offset), pin.FrameType.OP_FRAME))
+    else:
+        assert spec.link is not None
+        bodies = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        if spec.link not in bodies:
+            raise InvalidFrame(
+                f"braces[{k}].link: no link '{spec.link}' in robot '{robot_name}'; "
+                f"links are {bodies}")
+        parent = model.getFrameId(spec.link, pin.FrameType.BODY)
+        pf = model.frames[parent]
+        place = pf.placement * pin.SE3(np.eye(3), offset)
+        fid = model.addFrame(pin.Frame(f"brace{k}_{spec.link}", pf.parentJoint, parent, place,
+                                       pin.FrameType.OP_FRAME))
+    if model.frames[fid].parentJoint == 0:
+        raise SingularBrace(
+            f"braces[{k}]: brace point '{spec.label}' is on the fixed base; no joint moves it")
+    return int(fid)
+
+
+def _check_braces(model: pin.Model, hand_frame: str, hand_fid: int,
+                  specs: Sequence[BracePointSpec], fids: Sequence[int]) -> None:
+    hand = model.frames[hand_fid]
+    for k, fid in enumerate(fids):
+        frame = model.frames[fid]
+        if fid == hand_fid or (frame.parentJoint == hand.parentJoint and np.allclose(
+                frame.placement.translation, hand.placement.translation)):
+            raise InvalidFrame(
+                f"braces[{k}].frame: brace point '{specs[k].label}' is the hand "
+                f"frame '{hand_frame}'; the hand and the brace points must differ")
+    if len(set(fids)) != len(fids):
+        raise InvalidFrame("braces: the same brace point is listed twice")
+
+
+@dataclass(frozen=True, eq=False)
+class ParsedRobot:
+    """A URDF arm parsed once, with the frames of its hand and brace points: the part of a
+    robot that many runs share (``bracing.simulation.cached_robot``). Nothing changes it after
+    it is built; each :class:`RobotModel` works on its own copy of :attr:`model`.
+
+    Attributes:
+        source: where the URDF came from.
+        model: the Pinocchio model without payload (the payload joint's body alone) and
+            without armature; read-only by convention (copy it to change it).
+        visual_model: its visual geometry (for the replay), or None.
+        joint_kinds: ``revolute``, ``continuous`` or ``prismatic`` per joint (n,).
+        reference_q: the SRDF's reference configuration ``default`` [rad], or None.
+        hand_frame: the hand frame's name; hand_fid: the hand point's frame id.
+        brace_specs, brace_fids: the brace points and their frame ids (p,).
+        payload_fid: the frame of the payload point mass.
+        payload_joint: the joint whose body carries the payload.
+        payload_placement: the payload point in that joint's frame.
+        base_inertia: that joint's body without any payload (the URDF's payload link
+            removed; pitfall 1 of the notes: fixed links merge into their joint's body).
+    """
+
+    source: RobotSource
+    model: pin.Model
+    visual_model: pin.GeometryModel | None
+    joint_kinds: tuple[str, ...]
+    reference_q: np.ndarray | None
+    hand_frame: str
+    hand_fid: int
+    brace_specs: tuple[BracePointSpec, ...]
+    brace_fids: tuple[int, ...]
+    payload_fid: int
+    payload_joint: int
+    payload_placement: pin.SE3
+    base_inertia: pin.Inertia
+
+    @property
+    def n(self) -> int:
+        """Number of joints n (= nv) [-]."""
+        return int(self.model.nv)
+
+
+def parse_robot(
+    source: RobotSource | str,
+    hand_frame: str,
+    braces: Sequence[BracePointSpec] = (),
+    payload_frame: str | None = None,
+    locked_joints: Sequence[str] = (),
+    load_visuals: bool = False,
+    hand_point_m: Sequence[float] = (0.0, 0.0, 0.0),
+) -> ParsedRobot:
+    """Parse a URDF arm (the arguments of :class:`RobotModel`).
+
+    Raises:
+        InvalidURDF, InvalidFrame, InvalidParameter, SingularBrace: one line naming the field.
+    """
+    src = resolve_robot(source) if isinstance(source, str) else source
+    model, visual_model = _load_model(src, payload_frame, locked_joints, load_visuals)
+    kinds = _joint_kinds(model, src.name)
+    if model.nv < 1:
+        raise InvalidURDF(f"robot: '{src.name}' has no moving joint")
+    rc = model.referenceConfigurations
+    reference_q = np.array(rc["default"], dtype=float) if "default" in rc else None
+    hand_fid = _hand_frame(model, src.name, hand_frame, hand_point_m)
+    specs = tuple(braces)
+    fids = tuple(_brace_frame(model, src.name, spec, k) for k, spec in enumerate(specs))
+    _check_braces(model, hand_frame, hand_fid, specs, fids)
+    if payload_frame is None:   # the conventional frame if there is one, else the hand point
+        payload_fid = (int(model.getFrameId(DEFAULT_PAYLOAD_FRAME))
+                       if model.existFrame(DEFAULT_PAYLOAD_FRAME) else hand_fid)
+    else:
+        payload_fid = _frame_id(model, src.name, payload_frame, "payload_frame")
+    frame = model.frames[payload_fid]
+    holder = payload_fid
+    # the URDF inertia of a fixed link is recorded on its FIXED_JOINT frame (pitfall 1)
+    if frame.type == pin.FrameType.BODY and \
+            model.frames[frame.parentFrame].type == pin.FrameType.FIXED_JOINT:
+        holder = frame.parentFrame
+    hf = model.frames[holder]
+    joint = int(hf.parentJoint)
+    base = model.inertias[joint] - hf.placement.act(hf.inertia)
+    model.inertias[joint] = base   # the template carries no payload
+    return ParsedRobot(src, model, visual_model, kinds, reference_q, hand_frame, hand_fid, specs,
+                       fids, payload_fid, joint, hf.placement.copy(), base)
+
+
 class RobotModel:
-    """A URDF arm with a hand frame, brace points and a payload point mass.
+    """A URDF arm with a hand frame, brace points, a payload point mass and motor armature,
+    all given as values: its Pinocchio model is its own (a copy of the parsed one), so runs
+    never share mutable state.
 
     Args:
         source: a :class:`RobotSource` or a robot spec (see :func:`bracing.robots.resolve_robot`).
         hand_frame: name of the hand frame (the task point of Eq. 24, r_4 in the paper).
-        hand_point_m: offset [m] of the hand point in the hand frame (a pen tip held by a tool
-            flange); a non-zero offset adds the frame ``hand_point``.
         braces: the brace points (p of them, p >= 0), r_i of Eq. 3.
         payload_frame: frame at which the payload point mass sits; ``None``: the frame named
             ``payload`` when the robot has one, else the hand point.
         locked_joints: joint names to lock at their neutral value (e.g. gripper fingers).
         load_visuals: also load the visual geometry (for the replay).
+        hand_point_m: offset [m] of the hand point in the hand frame (a pen tip held by a tool
+            flange); a non-zero offset adds the frame ``hand_point``.
+        payload_kg: the payload point mass M [kg] at the payload frame, >= 0 (the URDF's own
+            payload link is replaced by it).
+        armature: the motor inertia J_m (n,) [kg·m^2] of Eq. 20 on each joint (so that ``crba``
+            gives M + J_m); None: none.
     """
 
     def __init__(
@@ -237,81 +450,51 @@ class RobotModel:
         locked_joints: Sequence[str] = (),
         load_visuals: bool = False,
         hand_point_m: Sequence[float] = (0.0, 0.0, 0.0),
+        *,
+        payload_kg: float = 0.0,
+        armature: Sequence[float] | np.ndarray | None = None,
     ) -> None:
-        src = resolve_robot(source) if isinstance(source, str) else source
-        self.source = src
-        try:
-            xml = src.urdf_path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise InvalidURDF(f"robot: cannot read {src.urdf_path}: {exc.strerror}") from None
-        except UnicodeDecodeError:
-            raise InvalidURDF(f"robot: {src.urdf_path} is not a URDF (not UTF-8 text)") from None
-        pl_link = payload_frame or DEFAULT_PAYLOAD_FRAME
-        check_urdf_inertias(xml, allow_zero=(pl_link,))   # before urdfdom, which prints
-        try:
-            with _quiet_stderr():
-                model = pin.buildModelFromXML(xml)
-        except (ValueError, RuntimeError) as exc:
-            msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise InvalidURDF(f"robot: URDF '{src.name}' does not parse: {msg}") from None
-        if src.srdf_path is not None:
-            with contextlib.suppress(Exception), _quiet_stderr():
-                pin.loadReferenceConfigurations(model, str(src.srdf_path), False)
-        self.visual_model: pin.GeometryModel | None = None
-        if locked_joints:
-            ids = []
-            for jn in locked_joints:
-                if not model.existJointName(jn):
-                    names = [n for n in model.names[1:]]
-                    raise InvalidFrame(f"locked_joints: no joint '{jn}'; joints are {names}")
-                ids.append(model.getJointId(jn))
-            q_lock = pin.neutral(model)
-            if load_visuals:
-                vis = pin.buildGeomFromUrdf(model, str(src.urdf_path), pin.GeometryType.VISUAL,
-                                            package_dirs=[str(p) for p in src.package_dirs])
-                model, self.visual_model = pin.buildReducedModel(model, vis, ids, q_lock)
-            else:
-                model = pin.buildReducedModel(model, ids, q_lock)
-        elif load_visuals:
-            self.visual_model = pin.buildGeomFromUrdf(
-                model, str(src.urdf_path), pin.GeometryType.VISUAL,
-                package_dirs=[str(p) for p in src.package_dirs])
-        self.joint_kinds = _joint_kinds(model, src.name)
-        if model.nv < 1:
-            raise InvalidURDF(f"robot: '{src.name}' has no moving joint")
-        self.model = model
-        rc = model.referenceConfigurations
+        parsed = parse_robot(source, hand_frame, braces, payload_frame, locked_joints,
+                             load_visuals, hand_point_m)
+        self._setup(parsed, payload_kg, armature)
+
+    @classmethod
+    def from_parsed(cls, parsed: ParsedRobot, payload_kg: float = 0.0,
+                    armature: Sequence[float] | np.ndarray | None = None) -> RobotModel:
+        """A robot of an already parsed URDF, with its own model (4-50 µs, no reparse)."""
+        robot = cls.__new__(cls)
+        robot._setup(parsed, payload_kg, armature)
+        return robot
+
+    def with_values(self, payload_kg: float | None = None,
+                    armature: Sequence[float] | np.ndarray | None = None) -> RobotModel:
+        """A new robot of the same URDF and frames with another payload [kg] and/or armature
+        [kg·m^2] (the others as this robot's); this robot is left as it is."""
+        return RobotModel.from_parsed(
+            self.parsed, self.payload_kg if payload_kg is None else payload_kg,
+            self.armature if armature is None else armature)
+
+    def _setup(self, parsed: ParsedRobot, payload_kg: float,
+               armature: Sequence[float] | np.ndarray | None) -> None:
+        self.parsed = parsed
+        self.source = parsed.source
+        self.visual_model = parsed.visual_model
+        self.joint_kinds = parsed.joint_kinds
         #: the robot's reference configuration ``default`` from its SRDF [rad], or None
-        self.reference_q: np.ndarray | None = (
-            np.array(rc["default"], dtype=float) if "default" in rc else None)
-        self.hand_frame = hand_frame
-        self.hand_fid = self._frame_id(hand_frame, "hand_frame")
-        offset = np.asarray(hand_point_m, dtype=float)
-        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
-            raise InvalidParameter(f"hand.point_m: need 3 finite numbers in m, got {hand_point_m}")
-        if np.any(offset != 0.0):
-            hf = self.model.frames[self.hand_fid]
-            self.hand_fid = int(self.model.addFrame(pin.Frame(
-                "hand_point", hf.parentJoint, self.hand_fid,
-                hf.placement * pin.SE3(np.eye(3), offset), pin.FrameType.OP_FRAME)))
-        if self.model.frames[self.hand_fid].parentJoint == 0:
-            raise InvalidFrame(
-                f"hand_frame: '{hand_frame}' is on the fixed base; no joint moves it")
-        self.brace_specs = tuple(braces)
-        self.brace_fids: list[int] = []
-        for k, spec in enumerate(self.brace_specs):
-            self.brace_fids.append(self._brace_frame(spec, k))
-        for k, fid in enumerate(self.brace_fids):
-            if fid == self.hand_fid or (
-                self.model.frames[fid].parentJoint == self.model.frames[self.hand_fid].parentJoint
-                and np.allclose(self.model.frames[fid].placement.translation,
-                                self.model.frames[self.hand_fid].placement.translation)):
-                raise InvalidFrame(
-                    f"braces[{k}].frame: brace point '{self.brace_specs[k].label}' is the hand "
-                    f"frame '{hand_frame}'; the hand and the brace points must differ")
-        if len(set(self.brace_fids)) != len(self.brace_fids):
-            raise InvalidFrame("braces: the same brace point is listed twice")
-        self._setup_payload(payload_frame)
+        self.reference_q = parsed.reference_q
+        self.hand_frame = parsed.hand_frame
+        self.hand_fid = parsed.hand_fid
+        self.brace_specs = parsed.brace_specs
+        self.brace_fids: list[int] = list(parsed.brace_fids)
+        self.payload_fid = parsed.payload_fid
+        self.model = parsed.model.copy()
+        if armature is not None:
+            jm = np.asarray(armature, dtype=float)
+            if jm.shape != (self.n,) or not np.all(np.isfinite(jm)) or np.any(jm < 0):
+                raise InvalidParameter(f"armature: need {self.n} finite values >= 0 kg·m^2, "
+                                       f"got {armature}")
+            self.model.armature = jm.copy()
+        self.set_payload_mass(payload_kg)
         self.data = self.model.createData()
 
     # ----------------------------------------------------------------------------------- frames
@@ -326,78 +509,38 @@ class RobotModel:
         return len(self.brace_fids)
 
     def frame_names(self) -> list[str]:
+        """The names of the model's frames, each once, without ``universe``."""
         return _frame_names(self.model)
 
-    def _frame_id(self, name: str, field: str) -> int:
-        if not isinstance(name, str) or not self.model.existFrame(name):
-            raise InvalidFrame(
-                f"{field}: no frame '{name}' in robot '{self.source.name}'; "
-                f"frames are {self.frame_names()}")
-        return int(self.model.getFrameId(name))
-
-    def _brace_frame(self, spec: BracePointSpec, k: int) -> int:
-        if (spec.frame is None) == (spec.link is None):
-            raise InvalidParameter(f"braces[{k}]: give either 'frame' or 'link' (with 'point_m')")
-        offset = np.asarray(spec.point_m, dtype=float)
-        if offset.shape != (3,) or not np.all(np.isfinite(offset)):
-            raise InvalidParameter(
-                f"braces[{k}].point_m: need 3 finite numbers in m, got {list(spec.point_m)}")
-        if spec.frame is not None:
-            fid = self._frame_id(spec.frame, f"braces[{k}].frame")
-            if np.any(offset != 0.0):   # a point offset from an existing frame
-                ff = self.model.frames[fid]
-                fid = self.model.addFrame(pin.Frame(
-                    f"brace{k}_{spec.frame}", ff.parentJoint, fid,
-                    ff.placement * pin.SE3(np.eye(3), offset), pin.FrameType.OP_FRAME))
-        else:
-            assert spec.link is not None
-            bodies = [f.name for f in self.model.frames if f.type == pin.FrameType.BODY]
-            if spec.link not in bodies:
-                raise InvalidFrame(
-                    f"braces[{k}].link: no link '{spec.link}' in robot '{self.source.name}'; "
-                    f"links are {bodies}")
-            parent = self.model.getFrameId(spec.link, pin.FrameType.BODY)
-            pf = self.model.frames[parent]
-            place = pf.placement * pin.SE3(np.eye(3), offset)
-            fname = f"brace{k}_{spec.link}"
-            fid = self.model.addFrame(
-                pin.Frame(fname, pf.parentJoint, parent, place, pin.FrameType.OP_FRAME))
-        if self.model.frames[fid].parentJoint == 0:
-            raise SingularBrace(
-                f"braces[{k}]: brace point '{spec.label}' is on the fixed base; no joint moves it")
-        return int(fid)
-
     # ---------------------------------------------------------------------------------- payload
-    def _setup_payload(self, payload_frame: str | None) -> None:
-        if payload_frame is None:   # the conventional frame if there is one, else the hand point
-            fid = (int(self.model.getFrameId(DEFAULT_PAYLOAD_FRAME))
-                   if self.model.existFrame(DEFAULT_PAYLOAD_FRAME) else self.hand_fid)
-        else:
-            fid = self._frame_id(payload_frame, "payload_frame")
-        frame = self.model.frames[fid]
-        holder = fid
-        # the URDF inertia of a fixed link is recorded on its FIXED_JOINT frame (pitfall 1)
-        parent = self.model.frames[frame.parentFrame]
-        if frame.type == pin.FrameType.BODY and parent.type == pin.FrameType.FIXED_JOINT:
-            holder = frame.parentFrame
-        hf = self.model.frames[holder]
-        self._payload_joint = int(hf.parentJoint)
-        self._payload_placement = hf.placement.copy()
-        urdf_inertia = hf.placement.act(hf.inertia)
-        self._base_inertia = self.model.inertias[self._payload_joint] - urdf_inertia
-        self.payload_fid = fid
-        self.payload_kg = float(hf.inertia.mass)
-        self.set_payload_mass(0.0)
+    @property
+    def payload_joint(self) -> int:
+        """The joint whose body carries the payload point mass."""
+        return self.parsed.payload_joint
+
+    @property
+    def armature(self) -> np.ndarray:
+        """The motor inertia J_m (n,) [kg·m^2] on each joint (Eq. 20): the model's armature."""
+        return np.asarray(self.model.armature, dtype=float).copy()
 
     def set_payload_mass(self, mass_kg: float) -> None:
-        """Set the payload to a point mass of ``mass_kg`` [kg] at the payload frame, without
-        reparsing the URDF (4 µs)."""
+        """Set this robot's payload to a point mass of ``mass_kg`` [kg] at the payload frame,
+        without reparsing the URDF (4 µs). It changes this robot's own model only; a run takes
+        its payload as a value instead (:meth:`with_values`)."""
         if not np.isfinite(mass_kg) or mass_kg < 0:
             raise InvalidParameter(f"payload_kg: must be a finite mass >= 0 kg, got {mass_kg}")
         point = pin.Inertia(float(mass_kg), np.zeros(3), np.zeros((3, 3)))
-        self.model.inertias[self._payload_joint] = (
-            self._base_inertia + self._payload_placement.act(point))
+        pr = self.parsed
+        self.model.inertias[pr.payload_joint] = pr.base_inertia + pr.payload_placement.act(point)
         self.payload_kg = float(mass_kg)
+
+    def unloaded_model(self) -> pin.Model:
+        """A copy of this robot's model without the payload (the payload joint's body alone),
+        with this robot's armature: the model of :class:`bracing.problem.Problem`, whose
+        engines add the payload m(t) themselves."""
+        model = self.model.copy()
+        model.inertias[self.payload_joint] = self.parsed.base_inertia
+        return model
 
     # ------------------------------------------------------------------------------- kinematics
     def frame_position(self, q: np.ndarray, fid: int) -> np.ndarray:

@@ -1,0 +1,66 @@
+"""Stage 6: the :class:`bracing.problem.Problem` of a run, the numeric contract both engines
+solve (its docstring states every equation). Arrays are copies: the problem owns them."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bracing.problem import Problem
+from bracing.stages.checks import current_gain
+from bracing.stages.setup import RunSetup
+from bracing.stages.tables import placement_tables
+
+
+def payload_schedule(setup: RunSetup) -> tuple[np.ndarray, np.ndarray]:
+    """(times (k,) [s], payloads (k,) [kg]) of the plant's payload m(t), a step function."""
+    sc = setup.scenario
+    if sc.payload_schedule:
+        return (np.array([float(a) for a, _ in sc.payload_schedule]),
+                np.array([float(m) for _, m in sc.payload_schedule]))
+    return np.array([0.0]), np.array([float(sc.payload_kg)])
+
+
+def assemble_problem(setup: RunSetup) -> Problem:
+    """The numeric problem of the run (see :mod:`bracing.problem`)."""
+    sc, robot, drv, task, cons = (setup.scenario, setup.robot, setup.drive, setup.task,
+                                  setup.constraint)
+    n, p = robot.n, robot.p
+    times, masses = payload_schedule(setup)
+    est, circle, num = sc.estimator, task.circle, sc.numerics
+    n_out = round(sc.duration_s / sc.output_dt_s)
+    payload_grid, table = placement_tables(setup)
+    return Problem(
+        model=robot.unloaded_model(), n=n, joint_q_index=robot.q_index.astype(np.int64),
+        joint_unbounded=robot.unbounded, hand_fid=int(robot.hand_fid),
+        brace_fids=np.array(robot.brace_fids, dtype=np.int64),
+        payload_fid=int(robot.payload_fid),
+        payload_schedule_t_s=times, payload_schedule_kg=masses,
+        D=drv.D_total.copy(), Km=drv.Km.copy(), R=drv.R.copy(), L=drv.L.copy(),
+        Kv=drv.Kv.copy(),
+        normals=cons.normals.copy(), offsets=cons.offsets.copy(),
+        friction_K=cons.K.copy(), slip_width_mps=float(num.slip_width_mps),
+        baumgarte_alpha=float(num.baumgarte_alpha),
+        baumgarte_beta=float(num.baumgarte_beta), painleve_ratio=float(num.painleve_ratio),
+        circle_center_m=circle.center.copy(), circle_u_m=circle.rho_u.copy(),
+        circle_v_m=circle.rho_v.copy(), circle_omega=float(circle.omega),
+        hand_Kp=task.hand_Kp.copy(), hand_Kd=task.hand_Kd.copy(),
+        brace_Kp=task.brace_Kp[:p].copy(), brace_Kd=task.brace_Kd[:p].copy(),
+        brace_target_m=task.brace_targets[:p].copy(),
+        fn_desired_N=task.fn_desired[:p].copy(),
+        weighted_inverse=sc.pseudo_inverse == "inertia_weighted", braced=setup.braced,
+        free_gravity_compensation=sc.free_controller == "gravity_compensated",
+        saturate=sc.limits == "saturate", effort_limit_Nm=robot.effort_limits(),
+        current_loop_gain_V_per_A=current_gain(sc, n),
+        voltage_limit_V=setup.voltage_limit.copy(),
+        lift_off_continue=sc.lift_off == "continue", lift_off_gap_m=float(sc.lift_off_gap_m),
+        estimator=bool(est.enabled), observer_gain_per_s=float(est.observer_gain_per_s),
+        estimate_time_constant_s=float(est.time_constant_s),
+        estimate_initial_kg=float(masses[0] if est.initial_kg is None else est.initial_kg),
+        estimate_max_kg=float(est.max_kg),
+        online=np.array([b.placement == "online" for b in sc.braces[:p]], dtype=bool),
+        placement_payload_kg=payload_grid, placement_target_m=table,
+        placement_time_constant_s=float(sc.placement.time_constant_s),
+        placement_speed_mps=float(sc.placement.speed_mps),
+        rtol=float(num.rtol), atol=float(num.atol), max_step_s=float(num.max_step_s),
+        t_out=np.linspace(0.0, n_out * sc.output_dt_s, n_out + 1),
+        theta0=np.asarray(setup.q0, dtype=float).copy())
