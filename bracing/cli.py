@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from bracing.errors import BracingError
+from bracing.errors import BracingError, one_line
 
 #: subcommand name -> module implementing it (the order of the help's list)
 COMMANDS = {
@@ -138,7 +138,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()  # a closed pipe shows here, inside the handler below
         return status
     except BracingError as exc:
-        sys.stderr.write(f"bracing: error: {_one_line(str(exc))}\n")
+        sys.stderr.write(f"bracing: error: {one_line(str(exc), limit=None) or '(no message)'}\n")
         return ExitStatus.USER_ERROR
     except KeyboardInterrupt:
         sys.stderr.write("bracing: interrupted\n")
@@ -183,12 +183,6 @@ def check_out_dir(text: str, marker: str, flag: str = "--out") -> Path:
     if not os.access(parent, os.W_OK | os.X_OK):
         raise InvalidParameter(f"{flag}: cannot write into '{parent}' (permission denied)")
     return out
-
-
-def _one_line(message: str) -> str:
-    """A message as one line (a message that quotes a file or a library may hold newlines)."""
-    lines = [line.strip() for line in message.splitlines() if line.strip()]
-    return " ".join(lines) or "(no message)"
 
 
 if __name__ == "__main__":

@@ -32,3 +32,14 @@ class UnreachableError(BracingError, ValueError):
 
 class SingularBrace(BracingError, ValueError):
     """The brace constraint is singular (no joint moves the brace point along its normal)."""
+
+
+#: longest reason a sweep row or an optimiser's history keeps [characters]
+REASON_LIMIT = 500
+
+
+def one_line(text: object, limit: int | None = REASON_LIMIT) -> str:
+    """``text`` as one line: every run of whitespace (newlines included: a message may quote a
+    file or a library) one space, cut to ``limit`` characters with "..." (None: not cut)."""
+    line = " ".join(str(text).split())
+    return line if limit is None or len(line) <= limit else line[: limit - 3] + "..."

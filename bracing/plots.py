@@ -51,6 +51,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from bracing.experiments.energy import EnergyExperiment
+    from bracing.experiments.optimum import SetupPoses
     from bracing.experiments.tracking import TrackingExperiment
     from bracing.model import RobotModel
     from bracing.result import SimulationResult
@@ -483,56 +484,36 @@ def fig11_13_convergence(exp_tracking: TrackingExperiment, path: PathLike,
 
 
 # ------------------------------------------------------------------------- Fig. 14 and 15
-def _setup_pose(yd2: float, center: tuple[float, float], robot: RobotModel | None,
-                scenario: str) -> tuple[Any, str]:
-    """(Simulation or None, the sweep's pre-run status or "") of a sweep point at 0 kg."""
-    from bracing.errors import BracingError
-    from bracing.experiments.optimum import point_overrides
-    from bracing.scenario import load_scenario
-    from bracing.simulation import Simulation
-    from bracing.sweep import SweepPoint
-
-    ovr = point_overrides(SweepPoint(yd2, center, 0.0))
-    try:
-        sim = Simulation(load_scenario(scenario, ovr), robot=robot)
-    except BracingError:
-        return None, "unreachable"
-    return sim, _pre_run_status(sim)
-
-
-def _pre_run_status(sim: Any) -> str:
-    """The status the sweep gives a point before running it ("" when it runs)."""
-    from bracing.experiments.optimum import pre_run_status
-
-    return pre_run_status(sim)[0]
-
-
 def fig14_15_setup(path: PathLike, yd2_m: float = 0.4, fig15_center: str = "A",
-                   scenario: str = "fig16_base") -> Path:
+                   scenario: str = "fig16_base", poses: SetupPoses | None = None) -> Path:
     """Fig. 14 (left): the circles of the centres A, B, C (Eq. 36) with each initial arm, elbow
     at y_d2 = y_2(0) = ``yd2_m`` and hand at the centre. Fig. 15 (right): the 17 brace positions
     w1..w17 (y_d2 = 0.20 ... 1.00 m) with the initial arm of each for centre ``fig15_center``;
     positions the sweep does not run (no initial pose, links 1-2 flat on the floor, the circle
-    out of reach of links 3-4: the checks of :func:`bracing.experiments.optimum.evaluate_point`)
-    are marked on the floor with the reason in the legend and their arm dotted. Initial poses
-    come from the scenario's inverse kinematics (``Simulation.q0``)."""
-    from bracing.experiments.optimum import CENTERS
+    out of reach of links 3-4: the checks of :func:`bracing.evaluate.evaluate`) are marked on
+    the floor with the reason in the legend and their arm dotted.
 
+    The arms are computed by the experiments (:func:`bracing.experiments.optimum.setup_poses`,
+    the scenario's inverse kinematics): give them as ``poses``, or they are computed there from
+    ``yd2_m``, ``fig15_center`` and ``scenario``. This function only draws them."""
+    if poses is None:
+        from bracing.experiments.optimum import setup_poses
+
+        poses = setup_poses(yd2_m, fig15_center, scenario)
+    yd2_m, fig15_center = poses.yd2_m, poses.fig15_center
     fig = _figure(12.0, 4.8)
     ax14, ax15 = fig.subplots(1, 2)
-    robot = None
     lo, hi = np.array([0.0, 0.0]), np.array([0.0, 0.0])
-    for k, (name, c) in enumerate(CENTERS.items()):
+    for k, (name, pose) in enumerate(poses.fig14.items()):
+        c, why = pose.center_m, pose.status
         col = _center_color(name, k)
         cy, cz = _circle(c, 0.2)
         ax14.plot(cy, cz, "--", color=col, lw=1.0)
         ax14.plot(*c, "+", color=col, ms=8)
-        sim, why = _setup_pose(yd2_m, c, robot, scenario)
-        if sim is None:
+        if pose.scenario is None or pose.q0 is None:
             ax14.plot(*c, "x", color=col, ms=9, label=f"{name} {c}: no initial pose")
             continue
-        robot = sim.robot
-        pts = arm_points(sim.scenario, sim.q0, (1, 2))
+        pts = arm_points(pose.scenario, pose.q0, (1, 2))
         lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
         _draw_arm(ax14, pts, col, lw=3.2 - 1.0 * k,  # overlapping links 1-2 stay visible
                   label=f"case {name}: centre ({c[0]:g}, {c[1]:g}) m"
@@ -545,10 +526,10 @@ def fig14_15_setup(path: PathLike, yd2_m: float = 0.4, fig15_center: str = "A",
     cy, cz = _circle(c15, 0.2)
     ax15.plot(cy, cz, "--", color=TARGET_COLOR, lw=1.0,
               label=f"target, case {fig15_center} ({c15[0]:g}, {c15[1]:g}) m")
-    shades = [_cmap("viridis")(x) for x in np.linspace(0.0, 0.9, len(YD2_M))]
+    shades = [_cmap("viridis")(x) for x in np.linspace(0.0, 0.9, len(poses.fig15))]
     failed: dict[str, list[int]] = {}
-    for k, y in enumerate(YD2_M):
-        sim, why = _setup_pose(y, c15, robot, scenario)
+    for k, pose in enumerate(poses.fig15):
+        y, why = pose.yd2_m, pose.status
         label_y = -0.07 if k % 2 == 0 else -0.12
         ax15.annotate(f"w{k + 1}", (y, label_y), ha="center", fontsize=6, color=shades[k],
                       annotation_clip=False)
@@ -556,10 +537,9 @@ def fig14_15_setup(path: PathLike, yd2_m: float = 0.4, fig15_center: str = "A",
             failed.setdefault(why, []).append(k + 1)
             ax15.plot([y], [0.0], REASON_MARKERS.get(why, "x"), color="black", ms=7, zorder=7,
                       mfc="none")
-        if sim is None:
+        if pose.scenario is None or pose.q0 is None:
             continue
-        robot = sim.robot
-        pts = arm_points(sim.scenario, sim.q0, (1, 2))
+        pts = arm_points(pose.scenario, pose.q0, (1, 2))
         lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
         if why:  # drawn, but the sweep does not run it
             ax15.plot(pts[:, 0], pts[:, 1], ":", color=shades[k], lw=0.9, alpha=0.8)
@@ -720,12 +700,13 @@ def all_figures(out_dir: PathLike, energy_exp: EnergyExperiment | None = None,
                 tracking_exp: TrackingExperiment | None = None,
                 sweep_rows: Sequence[Mapping[str, Any]] | None = None,
                 table_rows: Sequence[Mapping[str, Any]] | None = None,
-                setup: bool = True) -> dict[str, str]:
+                setup: bool | SetupPoses = True) -> dict[str, str]:
     """Every figure the given data allow, written to ``out_dir``; returns {key: path} with keys
     ``fig03``, ``fig04``, ``fig05``, ``fig06``, ``fig07``, ``fig08``, ``fig09``, ``fig10``,
-    ``fig11_13``, ``fig14_15`` (when ``setup``), ``fig16`` ... ``fig22`` (one per payload
-    present in ``sweep_rows``), ``optimum`` — the keys :func:`bracing.report.write_report`
-    places in its sections."""
+    ``fig11_13``, ``fig14_15`` (when ``setup``: the arms of
+    :func:`bracing.experiments.optimum.setup_poses`, or True to compute them there),
+    ``fig16`` ... ``fig22`` (one per payload present in ``sweep_rows``), ``optimum`` — the keys
+    :func:`bracing.report.write_report` places in its sections."""
     out = Path(out_dir)
     figs: dict[str, str] = {}
     if energy_exp is not None:
@@ -749,7 +730,8 @@ def all_figures(out_dir: PathLike, energy_exp: EnergyExperiment | None = None,
         figs["fig11_13"] = str(fig11_13_convergence(tracking_exp, out / "fig11_13_conv.png",
                                                     free_name=free))
     if setup:
-        figs["fig14_15"] = str(fig14_15_setup(out / "fig14_15_setup.png"))
+        poses = None if isinstance(setup, bool) else setup
+        figs["fig14_15"] = str(fig14_15_setup(out / "fig14_15_setup.png", poses=poses))
     if sweep_rows:
         payloads = sorted({round(float(r["payload_kg"]), 9) for r in sweep_rows})
         for m in payloads:

@@ -14,7 +14,7 @@ import numpy as np
 
 from bracing.experiments.beyond import run_beyond
 from bracing.experiments.energy import EnergyExperiment, run_energy
-from bracing.experiments.optimum import FIELDS, evaluate_point
+from bracing.experiments.optimum import FIELDS, evaluate_point, setup_poses
 from bracing.experiments.tracking import STARTS, TrackingExperiment, run_tracking
 from bracing.io import atomic_dir
 from bracing.paper import CENTERS, PAYLOADS_KG, YD2_M
@@ -114,6 +114,7 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
         _stage(f"bracing-position optimisation, Fig. 14-22: {n_pts} runs")
         t0 = time.perf_counter()
         rows = run_sweep_stage(settings, store, progress)
+        poses = setup_poses()   # the initial arms of Fig. 14-15
         timings["sweep_s"] = time.perf_counter() - t0
         table = optimum_table(rows)
 
@@ -126,7 +127,7 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
 
         _stage("figures, replay, report")
         t0 = time.perf_counter()
-        figs = plots.all_figures(tmp, en, tr, rows, table)
+        figs = plots.all_figures(tmp, en, tr, rows, table, setup=poses)
         figs.update({k: str(tmp / v) for k, v in all_beyond_figures(tmp, by).items()})
         replay_name = _write_replay(tmp, tr)
         timings["figures_s"] = time.perf_counter() - t0

@@ -53,7 +53,9 @@ def add_robot_flags(p: argparse.ArgumentParser, note: str = "") -> None:
 
 def add_engine_flag(p: argparse.ArgumentParser) -> None:
     """``--engine native|python`` (default native; see :mod:`bracing.engines`)."""
-    p.add_argument("--engine", choices=("native", "python"), default=None,
+    from bracing.engines import ENGINES
+
+    p.add_argument("--engine", choices=ENGINES, default=None,
                    help="the simulation engine: the C++ core (native, the default; the python "
                         "engine runs, with a warning, where it is not built) or the numpy "
                         "reference (python)")

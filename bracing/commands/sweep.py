@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from bracing.commands.args import overrides_of, positive_int
+from bracing.engines import ENGINES
 from bracing.errors import InvalidParameter
 from bracing.sweep import (
     PAPER_CENTERS_M,
@@ -37,7 +38,6 @@ from bracing.sweep import (
 from bracing.sweep.executors import DASK_CONNECT_TIMEOUT_S
 
 DEFAULT_SCENARIO = "fig16_base"
-ENGINES = ("native", "python")
 #: exit status of a sweep stopped by Ctrl-C (128 + SIGINT) and by SIGTERM (128 + SIGTERM)
 EXIT_SIGINT, EXIT_SIGTERM = 130, 143
 

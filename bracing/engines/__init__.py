@@ -12,11 +12,14 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from bracing.errors import InvalidParameter
-from bracing.problem import Problem, Samples
 
-#: the engines, in order of preference
+if TYPE_CHECKING:   # the command line reads ENGINES without loading the model (pinocchio)
+    from bracing.problem import Problem, Samples
+
+#: the engines, in order of preference (every ``--engine`` and ``engine=`` takes one of them)
 ENGINES = ("native", "python")
 
 #: set in the environment once the fallback warning was printed
@@ -32,13 +35,19 @@ def native_available() -> bool:
     return bool(native.available())
 
 
+def check_engine(name: str) -> str:
+    """``name`` when it is one of :data:`ENGINES`; else a one-line error naming ``--engine``."""
+    if name not in ENGINES:
+        raise InvalidParameter(f"--engine: must be one of {', '.join(ENGINES)}, got {name!r}")
+    return name
+
+
 def resolve(engine: str | None = None) -> str:
     """The engine that will run: ``engine`` (or ``BRACING_ENGINE``, or ``native``), with the
     fallback to ``python`` (and a one-line warning on stderr, once per process) when the native
     core is not built."""
-    name = engine if engine is not None else os.environ.get("BRACING_ENGINE", "native")
-    if name not in ENGINES:
-        raise InvalidParameter(f"--engine: must be one of {', '.join(ENGINES)}, got {name!r}")
+    name = check_engine(engine if engine is not None else
+                        os.environ.get("BRACING_ENGINE", "native"))
     if name == "native" and not native_available():
         # once per command: worker processes inherit the mark from the process that warned
         if not os.environ.get(_WARNED):

@@ -5,12 +5,14 @@ energy against accuracy, and the map of the optimal brace.
 |---|---|
 | :mod:`~bracing.optimize.variables` | ``--vary KEY[,KEY...]=LO:HI``, checked against the scenario |
 | :mod:`~bracing.optimize.objective` | a numeric summary key, or E* + w · RMS hand error |
-| :mod:`~bracing.optimize.evaluate` | one run from plain data (for worker processes) |
-| :mod:`~bracing.optimize.executor` | this process, local workers, or Dask (the sweep's) |
+| :mod:`~bracing.optimize.evaluate` | one run from plain data, by :mod:`bracing.evaluate` |
 | :mod:`~bracing.optimize.evaluator` | cache, budget, history: what the optimisers call |
 | :mod:`~bracing.optimize.search` | scan, then Brent (1-D) or Nelder-Mead (2-3-D) |
 | :mod:`~bracing.optimize.pareto` | the front of E* against the RMS hand error |
-| :mod:`~bracing.optimize.brace_map` | optimal y_d2 over (y_c, payload): Parquet, lookup, plot |
+| :mod:`~bracing.optimize.brace_map` | optimal y_d2 per cell; the file: :mod:`bracing.brace_map` |
+
+Where the runs go (this process, local workers, or Dask) is :class:`Executor`, the sweep's
+executor module (:mod:`bracing.sweep.executors`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,6 @@ from __future__ import annotations
 from bracing.optimize.brace_map import BraceMap, MapCell, MapError, compute_map
 from bracing.optimize.evaluate import DEFAULT_ENGINE, ENGINES, EvalPoint, evaluate
 from bracing.optimize.evaluator import Evaluation, Evaluator
-from bracing.optimize.executor import Executor
 from bracing.optimize.objective import (
     COMBINED,
     NUMERIC_SUMMARY_KEYS,
@@ -34,6 +35,7 @@ from bracing.optimize.search import (
     minimize,
 )
 from bracing.optimize.variables import Variable, check_variables, parse_vary
+from bracing.sweep.executors import Executor
 
 __all__ = [
     "COMBINED",

@@ -21,12 +21,13 @@ from typing import Any
 
 from bracing import paper
 from bracing.brace_map import COLUMNS, METADATA_KEY, BraceMap, MapError
+from bracing.engines import check_engine
 from bracing.errors import InvalidParameter
 from bracing.optimize.evaluate import DEFAULT_ENGINE
-from bracing.optimize.executor import Executor
 from bracing.optimize.objective import ENERGY_KEY, TRACKING_KEY, Objective
-from bracing.optimize.search import SearchSettings, check_engine, minimize
+from bracing.optimize.search import SearchSettings, minimize
 from bracing.optimize.variables import Variable, check_variables
+from bracing.sweep.executors import Executor
 
 __all__ = ["COLUMNS", "DEFAULT_CENTERS_Y_M", "DEFAULT_CENTER_Z_M", "DEFAULT_PAYLOADS_KG",
            "DEFAULT_SCENARIO", "DEFAULT_YD2_RANGE_M", "METADATA_KEY", "YD2_KEYS", "BraceMap",

@@ -1,16 +1,12 @@
-"""One evaluation of the optimiser: a scenario with overrides, simulated, its summary or the
-reason it is infeasible.
+"""One evaluation of the optimiser: a scenario with overrides, evaluated by the evaluator of every
+study (:func:`bracing.evaluate.evaluate`), as the optimiser's row: the run's numeric summary, or
+the status and one-line reason of a point that did not run to the end.
 
 :func:`evaluate` takes plain data (a picklable :class:`EvalPoint`, the scenario name, the
-engine) so that the sweep's executors can send it to worker processes or a Dask cluster. A
-point is infeasible, with that status and the one-line reason, when
-
-- the scenario refuses it or the arm cannot be placed (``unreachable``: a ``BracingError`` at
-  build, such as no inverse-kinematics solution or a singular brace),
-- for a planar arm, links 1-2 would lie flat on the floor (``flat``) or the circle is out of
-  reach of the links between the brace and the hand (``unreachable``), checked before running
-  (:func:`bracing.experiments.optimum.pre_run_status`),
-- the run stops early (``painleve``, ``lift_off``, ``diverged``: ``stop_reason`` of the run).
+engine) so that the executors (:mod:`bracing.sweep.executors`) can send it to worker processes
+or a Dask cluster. The statuses are those of :class:`bracing.evaluate.Status`: ``unreachable``
+(refused at build), ``flat`` (the paper's rule, where it applies), ``painleve``, ``lift_off``,
+``diverged`` or a limit type (the run's stop reason).
 """
 
 from __future__ import annotations
@@ -19,12 +15,13 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from bracing.errors import BracingError
-from bracing.scenario import Scenario, load_scenario
+from bracing.engines import ENGINES
+from bracing.evaluate import evaluate as evaluate_point
 
-#: engines ``--engine`` accepts (passed through to the simulator)
-ENGINES = ("native", "python")
-DEFAULT_ENGINE = "native"
+__all__ = ["DEFAULT_ENGINE", "ENGINES", "EvalPoint", "evaluate", "numeric_summary"]
+
+#: the engine of a study when none is given (``--engine``)
+DEFAULT_ENGINE = ENGINES[0]
 
 
 @dataclass(frozen=True)
@@ -39,14 +36,6 @@ class EvalPoint:
 
     key: str
     overrides: tuple[str, ...]
-
-
-def _simulate(sc: Scenario, engine: str) -> tuple[Any, Any]:
-    """Build the simulation and return (sim, run): the one place that calls the simulator."""
-    from bracing.simulation import Simulation, cached_robot
-
-    sim = Simulation(sc, robot=cached_robot(sc))
-    return sim, lambda: sim.run(engine=engine)
 
 
 def numeric_summary(summary: dict[str, Any]) -> dict[str, float | None]:
@@ -66,21 +55,9 @@ def evaluate(point: EvalPoint, scenario: str, engine: str = DEFAULT_ENGINE) -> d
     Returns:
         ``{"status": "ok", "reason": "", "summary": {key: number or None}}`` for a complete
         run (the numeric keys of ``SimulationResult.summary()``), else ``{"status": S,
-        "reason": why, "summary": {}}`` with S one of ``unreachable``, ``flat``,
-        ``painleve``, ``lift_off``, ``diverged``.
+        "reason": why, "summary": {}}`` with S a :class:`~bracing.evaluate.Status` value.
     """
-    from bracing.experiments.optimum import pre_run_status
-
-    try:
-        sc = load_scenario(scenario, list(point.overrides))
-        sim, run = _simulate(sc, engine)
-    except BracingError as exc:
-        return {"status": "unreachable", "reason": str(exc), "summary": {}}
-    # the flat / out-of-reach geometry check is the planar sweep's ((y, z) targets, Sec. 4.6)
-    status, reason = pre_run_status(sim) if len(sc.target.center_m) == 2 else ("", "")
-    if status:
-        return {"status": status, "reason": reason, "summary": {}}
-    res = run()
-    if res.stop_reason:
-        return {"status": res.stop_reason, "reason": res.stop_message, "summary": {}}
-    return {"status": "ok", "reason": "", "summary": numeric_summary(res.summary())}
+    out = evaluate_point(scenario, point.overrides, engine)
+    res = out.result
+    summary = numeric_summary(res.summary()) if res is not None and out.status.feasible else {}
+    return {"status": out.status.value, "reason": out.reason, "summary": summary}

@@ -17,10 +17,11 @@ from typing import Any
 
 import numpy as np
 
+from bracing.evaluate import Status
 from bracing.optimize.evaluate import DEFAULT_ENGINE, EvalPoint, evaluate
-from bracing.optimize.executor import Executor
 from bracing.optimize.objective import ENERGY_KEY, TRACKING_KEY, Objective
 from bracing.optimize.variables import Variable
+from bracing.sweep.executors import Executor
 
 
 class BudgetExhausted(Exception):
@@ -33,8 +34,9 @@ class Evaluation:
 
     Attributes:
         values: one value per variable, rounded, in the variables' units.
-        status: ``ok`` or why the point is infeasible (``unreachable``, ``flat``, ``painleve``,
-            ``lift_off``, ``diverged``, ``no_value``, ``error``).
+        status: a :class:`bracing.evaluate.Status` value: ``ok`` or why the point is
+            infeasible (``unreachable``, ``flat``, ``painleve``, ``lift_off``, ``diverged``, a
+            limit type, ``no_value``, ``error``).
         reason: one line, empty for ``ok``.
         objective: the objective's value, None when infeasible.
         summary: the run's numeric summary (empty when infeasible).
@@ -174,12 +176,12 @@ class Evaluator:
         return self(self.from_unit(np.atleast_1d(np.asarray(u, dtype=float)).tolist()))
 
     def _evaluation(self, values: tuple[float, ...], outcome: dict[str, Any]) -> Evaluation:
-        status = str(outcome.get("status") or "ok")
+        status = str(outcome.get("status") or Status.OK)
         reason = str(outcome.get("reason") or "")
         summary = dict(outcome.get("summary") or {})
-        if status != "ok":
+        if status != Status.OK:
             return Evaluation(values, status, reason, None, {})
         value, why = self.objective.value(summary)
         if value is None:
-            return Evaluation(values, "no_value", why, None, summary)
-        return Evaluation(values, "ok", "", value, summary)
+            return Evaluation(values, Status.NO_VALUE.value, why, None, summary)
+        return Evaluation(values, Status.OK.value, "", value, summary)

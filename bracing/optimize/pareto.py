@@ -17,13 +17,14 @@ from typing import Any
 
 import numpy as np
 
+from bracing.engines import check_engine
 from bracing.errors import InvalidParameter
 from bracing.optimize.evaluate import DEFAULT_ENGINE
 from bracing.optimize.evaluator import Evaluation, Evaluator
-from bracing.optimize.executor import Executor
 from bracing.optimize.objective import ENERGY_KEY, TRACKING_KEY, Objective
-from bracing.optimize.search import check_engine, scan_grid
+from bracing.optimize.search import scan_grid
 from bracing.optimize.variables import Variable, check_variables
+from bracing.sweep.executors import Executor
 
 #: scan points per variable of the Pareto scan, by the number of variables
 DEFAULT_PARETO_POINTS = {1: 13, 2: 7}

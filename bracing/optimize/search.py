@@ -35,12 +35,16 @@ from typing import Any
 
 import numpy as np
 
+from bracing.engines import check_engine
 from bracing.errors import BracingError, InvalidParameter
-from bracing.optimize.evaluate import DEFAULT_ENGINE, ENGINES
+from bracing.optimize.evaluate import DEFAULT_ENGINE
 from bracing.optimize.evaluator import BudgetExhausted, Evaluation, Evaluator
-from bracing.optimize.executor import Executor
 from bracing.optimize.objective import Objective
 from bracing.optimize.variables import MAX_VARIABLES, Variable, check_variables
+from bracing.sweep.executors import Executor
+
+__all__ = ["DEFAULT_MAX_EVALUATIONS", "DEFAULT_SCAN", "XTOL_FRACTION", "NoFeasiblePoint",
+           "OptimizeResult", "SearchSettings", "check_engine", "minimize", "scan_grid"]
 
 #: scan points per variable, by the number of variables
 DEFAULT_SCAN = {1: 7, 2: 5, 3: 3}
@@ -147,12 +151,6 @@ def scan_grid(d: int, n: int) -> list[tuple[float, ...]]:
     included, every combination (the first axis outermost)."""
     axis = np.linspace(0.0, 1.0, n)
     return [tuple(float(x) for x in p) for p in itertools.product(axis, repeat=d)]
-
-
-def check_engine(engine: str) -> str:
-    if engine not in ENGINES:
-        raise InvalidParameter(f"--engine: must be one of {', '.join(ENGINES)}, got {engine!r}")
-    return engine
 
 
 def minimize(scenario: str, variables: Sequence[Variable], objective: Objective | None = None,

@@ -15,6 +15,10 @@ item is not the function's fault and should not be stored).
   importable in the parent is importable in the workers.
 - :func:`run_dask`: one future per item on a ``dask.distributed`` scheduler, connected within
   :data:`DASK_CONNECT_TIMEOUT_S` seconds (Dask's own default waits 30 s).
+- :class:`Executor`: the choice between them for a search (``bracing optimize``, the brace
+  map): local processes, a Dask scheduler, or this process (a batch of one item, or one
+  worker, runs here: it spares the start-up of a worker interpreter, about 1.5 s, for a 0.3 s
+  run). :func:`bracing.sweep.run_sweep` uses the two generators directly.
 
 Closing the generator early (``close()``, an exception in the consumer, Ctrl-C) cancels the
 pending items and stops the workers; the items already yielded are the caller's to keep.
@@ -28,10 +32,13 @@ import signal
 import threading
 import uuid
 from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol, TypeVar
 
+from bracing.errors import BracingError, InvalidParameter
+from bracing.errors import one_line as _one_line
 from bracing.sweep.errors import SweepError
-from bracing.sweep.store import _one_line
+from bracing.sweep.points import parse_scheduler
 
 #: How long :func:`run_dask` waits for the scheduler to answer [s].
 DASK_CONNECT_TIMEOUT_S = 5.0
@@ -225,3 +232,75 @@ def run_dask(
             with contextlib.suppress(Exception):
                 client.cancel(list(futures))
         client.close()
+
+
+# --------------------------------------------------------------------------------------------
+# The executor of a search: one batch of items at a time
+
+
+class ExecutorError(BracingError):
+    """The executor broke down (a worker died, the scheduler is unreachable)."""
+
+
+@dataclass(frozen=True)
+class Executor:
+    """Local processes (``workers``) or a Dask scheduler (``scheduler``), not both.
+
+    Attributes:
+        workers: local worker processes, >= 1; None: the number of CPUs. With 1 every run is
+            made in this process.
+        scheduler: ``tcp://HOST:PORT`` of a Dask scheduler; its workers must import ``bracing``.
+    """
+
+    workers: int | None = None
+    scheduler: str | None = None
+
+    def __post_init__(self) -> None:
+        w = self.workers
+        if w is not None and (isinstance(w, bool) or not isinstance(w, int) or w < 1):
+            raise InvalidParameter(f"--workers: expected an integer >= 1, got {w!r}")
+        if self.scheduler is not None:
+            object.__setattr__(self, "scheduler",
+                               parse_scheduler(self.scheduler, name="--scheduler"))
+            if w is not None:
+                raise InvalidParameter(
+                    "--workers: applies to local processes only, not with --scheduler")
+
+    def run(self, items: Sequence[Any], point_fn: Callable[..., Mapping[str, Any]],
+            extra_args: Mapping[str, Any]) -> Iterator[tuple[Any, dict[str, Any]]]:
+        """Yield ``(item, outcome)`` as each run finishes (in any order).
+
+        ``point_fn(item, **extra_args)`` is a top-level function; an exception it raises, or a
+        run the executor could not make, becomes an outcome with status ``error``.
+
+        Raises:
+            ExecutorError: a worker died or the scheduler does not answer.
+        """
+        if not items:
+            return
+        if self.scheduler is not None:
+            outcomes: Iterator[tuple[Any, Outcome]] = run_dask(items, point_fn, extra_args,
+                                                               self.scheduler)
+        elif self.workers == 1 or len(items) == 1:
+            outcomes = ((item, call_point(point_fn, item, extra_args)) for item in items)
+        else:
+            n = min(self.workers or os.cpu_count() or 1, len(items))
+            outcomes = run_local(items, point_fn, extra_args, n)
+        try:
+            for item, outcome in _reworded(outcomes):
+                if isinstance(outcome, ExecutorFailure):
+                    yield item, {"status": "error", "reason": _one_line(outcome.message)}
+                else:
+                    yield item, dict(outcome)
+        finally:
+            close = getattr(outcomes, "close", None)
+            if close is not None:
+                close()
+
+
+def _reworded(outcomes: Iterator[tuple[Any, Any]]) -> Iterator[tuple[Any, Any]]:
+    """The executors' outcomes, their errors without the advice to resume a sweep."""
+    try:
+        yield from outcomes
+    except SweepError as exc:
+        raise ExecutorError(str(exc).split("; the finished points")[0]) from None

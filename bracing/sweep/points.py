@@ -72,6 +72,14 @@ class SweepPoint:
             f"|zc={_key_number(zc)}|m={_key_number(self.payload_kg)}"
         )
 
+    def overrides(self) -> list[str]:
+        """The scenario overrides that make the point, as the paper's sweep sets it (Sec. 4.6):
+        the first brace starts at and holds y_d2 on the floor, the target circle and the hand's
+        start at the centre (y_c, z_c), the payload M."""
+        y, (yc, zc), m = self.yd2_m, self.center_m, self.payload_kg
+        return [f"braces.0.initial_m=[{y},0.0]", f"braces.0.target_m=[{y},0.0]",
+                f"target.center_m=[{yc},{zc}]", f"hand.initial_m=[{yc},{zc}]", f"payload_kg={m}"]
+
     def to_dict(self) -> dict[str, Any]:
         """The point as the store's leading columns: key, yd2_m, yc_m, zc_m [m], payload_kg [kg]."""
         yc, zc = self.center_m

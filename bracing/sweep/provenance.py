@@ -285,8 +285,8 @@ def sweep_provenance(
         engine: the simulation engine, ``"native"`` or ``"python"``.
         point_fn: the point function (recorded by module and name), if any.
         point_overrides: the overrides that make a point (default
-            :func:`bracing.experiments.optimum.point_overrides`); the fields they set are
-            recorded as :data:`SWEPT` unless ``overrides`` fixes them.
+            :meth:`bracing.sweep.SweepPoint.overrides`); the fields they set are recorded as
+            :data:`SWEPT` unless ``overrides`` fixes them.
 
     Raises:
         ScenarioError, InvalidURDF: the scenario or its robot does not load.
@@ -296,9 +296,7 @@ def sweep_provenance(
     from bracing.sweep.points import SweepPoint
 
     if point_overrides is None:
-        from bracing.experiments import optimum
-
-        point_overrides = optimum.point_overrides
+        point_overrides = SweepPoint.overrides
     # two different points: the fields where their scenarios differ are the swept ones
     a, b = SweepPoint(0.25, (0.75, 0.45), 0.1), SweepPoint(0.35, (0.85, 0.55), 0.3)
     sc = load_scenario(scenario, [*point_overrides(a), *overrides])

@@ -15,6 +15,7 @@ from collections.abc import Callable, Iterator, Mapping, Sequence
 from typing import Any
 
 from bracing.errors import InvalidParameter
+from bracing.errors import one_line as _one_line
 from bracing.sweep.errors import SweepError, SweepInterrupted
 from bracing.sweep.executors import (
     DASK_CONNECT_TIMEOUT_S,
@@ -30,7 +31,7 @@ from bracing.sweep.executors import (
 from bracing.sweep.points import SweepPoint, _check_unique, parse_scheduler
 from bracing.sweep.provenance import Provenance
 from bracing.sweep.signals import Terminated, sigterm_as_interrupt
-from bracing.sweep.store import ResultStore, _one_line
+from bracing.sweep.store import ResultStore
 
 # The executors' former private names, kept for the code that imports them from here.
 _run_local = run_local

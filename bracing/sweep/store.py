@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from bracing.errors import InvalidParameter
+from bracing.errors import one_line as _one_line
 from bracing.sweep.errors import ProvenanceMismatch, SweepError
 from bracing.sweep.points import SweepPoint
 from bracing.sweep.provenance import (
@@ -42,11 +43,6 @@ except ImportError:  # pragma: no cover
 BASE_COLUMNS: tuple[str, ...] = ("key", "yd2_m", "yc_m", "zc_m", "payload_kg", "status", "reason")
 _POINT_COLUMNS = ("yd2_m", "yc_m", "zc_m", "payload_kg")
 _INT = re.compile(r"[+-]?\d+")
-
-
-def _one_line(text: str, limit: int = 500) -> str:
-    line = " ".join(str(text).split())
-    return line if len(line) <= limit else line[: limit - 3] + "..."
 
 
 def _encode(value: Any) -> str:
