@@ -3,7 +3,7 @@
 # Developer note: no physics here. Each subcommand lives in ``bracing.commands.<name>`` and exposes
 # ``register(subparsers)`` (adds its parser and sets ``func``) and ``run(args) -> int`` (the exit
 # status). Modules are imported when the parser is built, so they must not import the simulator
-# (pinocchio, numba) at module level: ``bracing --version``, ``--help`` and ``bracing scenarios``
+# (pinocchio, numpy) at module level: ``bracing --version``, ``--help`` and ``bracing scenarios``
 # stay fast.
 
 from __future__ import annotations

@@ -29,7 +29,7 @@ from bracing.scenario import load_scenario
 REPO = Path(__file__).resolve().parent.parent
 EXE = Path(sys.executable).parent / "bracing"
 OUTPUTS = {"timeseries.csv", "summary.json", "scenario.json"}
-HEAVY = ("pinocchio", "numba", "numpy", "scipy", "meshcat", "matplotlib", "dask")
+HEAVY = ("pinocchio", "numpy", "scipy", "meshcat", "matplotlib", "dask", "bracing._native")
 
 
 def bracing_exe(*argv: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
@@ -107,7 +107,7 @@ def test_version_is_the_installed_distribution() -> None:
 
 @pytest.mark.parametrize("argv", [["--version"], ["--help"], ["scenarios"]])
 def test_fast_commands_import_no_simulator(argv: list[str]) -> None:
-    """--version, --help and the scenario list must not wait for pinocchio and numba."""
+    """--version, --help and the scenario list must not wait for pinocchio and numpy."""
     assert modules_imported_by(argv) == set()
 
 

@@ -205,7 +205,7 @@ class Hang(BaseException):
 @contextlib.contextmanager
 def time_limit(seconds: float) -> Iterator[None]:
     """Raise :class:`Hang` when the block runs longer than ``seconds``. The alarm's exception
-    can surface as another one (raised inside a compiled numba call it becomes a SystemError),
+    can surface as another one (raised inside compiled code it can become a SystemError),
     so whatever leaves the block after the alarm fired is reported as the Hang."""
     fired = []
 
