@@ -78,7 +78,7 @@ FREE_SET_COLORS = {"a": "#f4a582", "b": "#e0605a", "c": "#b2182b"}
 #: markers of the points of a sweep that did not run, by status
 REASON_MARKERS = {"unreachable": "x", "flat": "v", "painleve": "s", "lift_off": "^",
                   "diverged": "D"}
-DPI = canvas.DPI
+DPI = canvas.PAPER_DPI
 
 
 # ------------------------------------------------------------------------------------ helpers
@@ -87,8 +87,8 @@ def _figure(w: float, h: float) -> Figure:
 
 
 def _save(fig: Figure, path: PathLike) -> Path:
-    """Write ``fig`` as PNG, whole or not at all (:func:`bracing.canvas.save_png`)."""
-    return canvas.save_png(fig, path, DPI)
+    """Write ``fig`` as PNG, whole or not at all (:func:`bracing.canvas.save_atomic`)."""
+    return canvas.save_atomic(fig, path, DPI)
 
 
 def _mode_color(result: SimulationResult) -> str:
