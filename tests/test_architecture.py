@@ -258,9 +258,10 @@ def definitions() -> Iterator[tuple[str, str, str, int]]:
 def test_no_class_or_function_outgrows_its_limit(kind: str, limit: int) -> None:
     sizes = sorted(((n, f"{m}.{q}") for k, m, q, n in definitions() if k == kind),
                    reverse=True)
-    print(f"largest {kind}es: " + ", ".join(f"{name} {n}" for n, name in sizes[:3]))
+    plural = {"class": "classes", "function": "functions"}[kind]
+    print(f"largest {plural}: " + ", ".join(f"{name} {n}" for n, name in sizes[:3]))
     too_long = [f"{name}: {n} lines" for n, name in sizes if n > limit]
-    assert not too_long, f"{kind}es over {limit} lines (docstrings aside): {too_long}"
+    assert not too_long, f"{plural} over {limit} lines (docstrings aside): {too_long}"
 
 
 def test_the_size_measure_leaves_out_the_docstring_only() -> None:
