@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     scenario = scenario.with_overrides(robot_overrides(args, len(scenario.braces))
                                        + list(args.overrides))
-    robot = cached_robot(scenario)   # pose_overrides gets the same one
+    robot = cached_robot(scenario)   # pose_overrides builds on the same parse
     theta = _angles(args.q, robot)
     out = pose_overrides(scenario, theta)
     if args.json:
