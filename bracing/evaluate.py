@@ -37,7 +37,8 @@ from bracing.engines import check_engine
 from bracing.errors import BracingError
 from bracing.ik import chain_reach
 from bracing.scenario import Scenario, load_scenario
-from bracing.simulation import Simulation, cached_robot
+from bracing.simulation import Simulation
+from bracing.stages.robot import parsed_robot
 
 if TYPE_CHECKING:
     from bracing.result import SimulationResult
@@ -130,7 +131,7 @@ def build(scenario: str | Scenario, overrides: Sequence[str] = ()) -> Simulation
     try:
         sc = (load_scenario(scenario, list(overrides)) if isinstance(scenario, str)
               else scenario.with_overrides(list(overrides)))
-        return Simulation(sc, robot=cached_robot(sc))
+        return Simulation(sc, robot=parsed_robot(sc))
     except BracingError as exc:
         return PointOutcome(status_of_build_error(exc), str(exc))
 

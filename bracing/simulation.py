@@ -20,7 +20,7 @@ import numpy as np
 
 from bracing import engines
 from bracing.dynamics import CoupledDynamics
-from bracing.model import RobotModel
+from bracing.model import ParsedRobot, RobotModel
 from bracing.problem import Problem
 from bracing.result import SimulationResult
 from bracing.scenario import Scenario
@@ -42,9 +42,9 @@ class Simulation:
 
     Args:
         scenario: the validated scenario.
-        robot: an already loaded robot of the same robot fields (URDF, hand and brace points)
-            whose parse to reuse; the run derives its own model from it (its payload and
-            armature are values of the run, the given robot is left as it is).
+        robot: an already loaded robot (or its parse) of the same robot fields (URDF, hand
+            and brace points) whose parse to reuse; the run derives its own model from it (its
+            payload and armature are values of the run, the given robot is left as it is).
 
     Raises:
         BracingError: with a one-line message naming the field, when the scenario cannot run
@@ -52,7 +52,8 @@ class Simulation:
             initial pose, a singular brace, ...).
     """
 
-    def __init__(self, scenario: Scenario, robot: RobotModel | None = None) -> None:
+    def __init__(self, scenario: Scenario, robot: RobotModel | ParsedRobot | None = None
+                 ) -> None:
         #: the checked run, the input of every later stage
         self.setup: RunSetup = build_setup(scenario, robot)
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from bracing.constraint import BraceConstraint
-from bracing.model import RobotModel
+from bracing.model import ParsedRobot, RobotModel
 from bracing.motor import DriveParameters
 from bracing.scenario import Scenario
 from bracing.stages import checks
@@ -45,15 +45,18 @@ class RunSetup:
     q0: np.ndarray
 
 
-def build_setup(scenario: Scenario, robot: RobotModel | None = None) -> RunSetup:
+def build_setup(scenario: Scenario, robot: RobotModel | ParsedRobot | None = None) -> RunSetup:
     """The :class:`RunSetup` of ``scenario``; ``robot``: an already parsed robot of the same
-    robot fields to build on (its own model is left as it is).
+    robot fields to build on (a robot's own model is left as it is), None: parse it.
 
     Raises:
         BracingError: with a one-line message naming the field (see :mod:`bracing.stages.checks`).
     """
     sc = scenario
-    parsed = robot.parsed if robot is not None else load_robot(sc)
+    if robot is None:
+        parsed = load_robot(sc)
+    else:
+        parsed = robot.parsed if isinstance(robot, RobotModel) else robot
     checks.check_joint_lists(sc, parsed)
     drive = drive_of(sc, parsed.n)
     arm = run_robot(sc, parsed, drive)
