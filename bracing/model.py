@@ -461,7 +461,8 @@ class RobotModel:
     @classmethod
     def from_parsed(cls, parsed: ParsedRobot, payload_kg: float = 0.0,
                     armature: Sequence[float] | np.ndarray | None = None) -> RobotModel:
-        """A robot of an already parsed URDF, with its own model (4-50 µs, no reparse)."""
+        """A robot of an already parsed URDF, with its own model (a copy and its Data, about
+        0.1 ms for the 4-link arm, no reparse)."""
         robot = cls.__new__(cls)
         robot._setup(parsed, payload_kg, armature)
         return robot

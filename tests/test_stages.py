@@ -34,6 +34,10 @@ def test_runs_built_from_one_parse_keep_their_own_payload_and_armature() -> None
     np.testing.assert_allclose(b.robot.armature, np.full(4, 3.0**2 * 3e-4), rtol=1e-15)
     ref_b = reference_model(payload_kg=0.0, armature=3.0**2 * 3e-4)
     assert np.abs(_mass_matrix(b.robot.model) - _mass_matrix(ref_b)).max() < 1e-12
+    # a robot with other values is a new robot; the first keeps its own
+    c = a.robot.with_values(payload_kg=0.0, armature=np.full(4, 3.0**2 * 3e-4))
+    assert np.abs(_mass_matrix(c.model) - _mass_matrix(ref_b)).max() < 1e-12
+    assert np.abs(_mass_matrix(a.robot.model) - _mass_matrix(ref)).max() < 1e-12
 
 
 def test_the_shared_parse_is_never_changed() -> None:
