@@ -3,7 +3,7 @@
 # Developer note: no physics here. Each subcommand lives in ``bracing.commands.<name>`` and exposes
 # ``register(subparsers)`` (adds its parser and sets ``func``) and ``run(args) -> int`` (the exit
 # status). Modules are imported when the parser is built, so they must not import the simulator
-# (pinocchio, numba) at module level: ``bracing --version``, ``--help`` and ``bracing scenarios``
+# (pinocchio, numpy) at module level: ``bracing --version``, ``--help`` and ``bracing scenarios``
 # stay fast.
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from bracing.errors import BracingError
+from bracing.errors import BracingError, one_line
 
 #: subcommand name -> module implementing it (the order of the help's list)
 COMMANDS = {
@@ -137,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()  # a closed pipe shows here, inside the handler below
         return status
     except BracingError as exc:
-        sys.stderr.write(f"bracing: error: {_one_line(str(exc))}\n")
+        sys.stderr.write(f"bracing: error: {one_line(str(exc), limit=None) or '(no message)'}\n")
         return ExitStatus.USER_ERROR
     except KeyboardInterrupt:
         sys.stderr.write("bracing: interrupted\n")
@@ -148,10 +148,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         return ExitStatus.BROKEN_PIPE
 
 
-def _one_line(message: str) -> str:
-    """A message as one line (a message that quotes a file or a library may hold newlines)."""
-    lines = [line.strip() for line in message.splitlines() if line.strip()]
-    return " ".join(lines) or "(no message)"
 
 
 if __name__ == "__main__":

@@ -38,3 +38,14 @@ class OutputRefused(InvalidParameter):
     """An output path a command may not write: a file or folder that `bracing` did not write, a
     device, a FIFO, a path under a file, or a place where no file can be made (see
     :mod:`bracing.outputs`). Nothing was written."""
+
+
+#: longest reason a sweep row or an optimiser's history keeps [characters]
+REASON_LIMIT = 500
+
+
+def one_line(text: object, limit: int | None = REASON_LIMIT) -> str:
+    """``text`` as one line: every run of whitespace (newlines included: a message may quote a
+    file or a library) one space, cut to ``limit`` characters with "..." (None: not cut)."""
+    line = " ".join(str(text).split())
+    return line if limit is None or len(line) <= limit else line[: limit - 3] + "..."

@@ -36,18 +36,22 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from matplotlib import cm, colors
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.transforms import blended_transform_factory
 
+from bracing import canvas
 from bracing.metrics import energy, hand_error
-from bracing.sweep import PAPER_YD2_M
+from bracing.paper import CENTERS, YD2_M, center_name, energy_figure
+from bracing.paper import OPTIMUM as PAPER_OPTIMUM
+from bracing.paper import PAYLOADS_KG as PAYLOADS_KG
+from bracing.paper import TRACKING as PAPER_TRACKING
 from bracing.sweep.table import finite_or_none
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
     from bracing.experiments.energy import EnergyExperiment
+    from bracing.experiments.optimum import SetupPoses
     from bracing.experiments.tracking import TrackingExperiment
     from bracing.model import RobotModel
     from bracing.result import SimulationResult
@@ -74,26 +78,18 @@ FREE_SET_COLORS = {"a": "#f4a582", "b": "#e0605a", "c": "#b2182b"}
 #: markers of the points of a sweep that did not run, by status
 REASON_MARKERS = {"unreachable": "x", "flat": "v", "painleve": "s", "lift_off": "^",
                   "diverged": "D"}
-#: first figure number of Fig. 16-22 and their payloads [kg]
-PAYLOADS_KG = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0, 1.2)
-DPI = 150
+DPI = canvas.PAPER_DPI
 
 
 # ------------------------------------------------------------------------------------ helpers
 def _figure(w: float, h: float) -> Figure:
-    fig = Figure(figsize=(w, h), dpi=DPI, layout="constrained")
-    FigureCanvasAgg(fig)
-    return fig
+    return canvas.figure(w, h)
 
 
 def _save(fig: Figure, path: PathLike) -> Path:
     """Write ``fig`` as PNG, whole or not at all, over a missing or empty file or a PNG bracing
-    wrote (:func:`bracing.outputs.write_file`; its Software chunk says bracing)."""
-    from bracing.outputs import GENERATOR, PNG, write_file
-
-    with write_file(path, PNG, "figure") as tmp:
-        fig.savefig(tmp, format="png", dpi=DPI, metadata={"Software": GENERATOR})
-    return Path(path)
+    wrote (:func:`bracing.canvas.save_atomic`; its Software chunk says bracing)."""
+    return canvas.save_atomic(fig, path, "figure", dpi=DPI)
 
 
 def _mode_color(result: SimulationResult) -> str:
@@ -113,12 +109,7 @@ def _cmap(name: str) -> colors.Colormap:
 
 
 def _center_name(yc: float, zc: float) -> str:
-    from bracing.experiments.optimum import CENTERS
-
-    for name, (y, z) in CENTERS.items():
-        if abs(y - yc) < 1e-6 and abs(z - zc) < 1e-6:
-            return name
-    return f"({yc:g}, {zc:g})"
+    return center_name(yc, zc)
 
 
 def _center_color(name: str, k: int) -> Any:
@@ -126,10 +117,7 @@ def _center_color(name: str, k: int) -> Any:
 
 
 def _fig_number(payload_kg: float) -> int | None:
-    for k, m in enumerate(PAYLOADS_KG):
-        if abs(m - payload_kg) < 1e-6:
-            return 16 + k
-    return None
+    return energy_figure(payload_kg)
 
 
 def _circle(center: Sequence[float], radius: float, k: int = 200) -> tuple[np.ndarray, np.ndarray]:
@@ -431,8 +419,7 @@ def fig11_13_convergence(exp_tracking: TrackingExperiment, path: PathLike,
     bound dashed. (Fig. 12) e_12(t) braced; (Fig. 13) the same on a log axis with the paper's
     5.8e-5 m bound. The dotted vertical line is t = ``after_s``.
     """
-    from bracing.experiments.tracking import PAPER
-
+    PAPER = PAPER_TRACKING
     exp = exp_tracking
     fig = _figure(10.0, 7.0)
     axs = fig.subplots(2, 2)
@@ -498,56 +485,36 @@ def fig11_13_convergence(exp_tracking: TrackingExperiment, path: PathLike,
 
 
 # ------------------------------------------------------------------------- Fig. 14 and 15
-def _setup_pose(yd2: float, center: tuple[float, float], robot: RobotModel | None,
-                scenario: str) -> tuple[Any, str]:
-    """(Simulation or None, the sweep's pre-run status or "") of a sweep point at 0 kg."""
-    from bracing.errors import BracingError
-    from bracing.experiments.optimum import point_overrides
-    from bracing.scenario import load_scenario
-    from bracing.simulation import Simulation
-    from bracing.sweep import SweepPoint
-
-    ovr = point_overrides(SweepPoint(yd2, center, 0.0))
-    try:
-        sim = Simulation(load_scenario(scenario, ovr), robot=robot)
-    except BracingError:
-        return None, "unreachable"
-    return sim, _pre_run_status(sim)
-
-
-def _pre_run_status(sim: Any) -> str:
-    """The status the sweep gives a point before running it ("" when it runs)."""
-    from bracing.experiments.optimum import pre_run_status
-
-    return pre_run_status(sim)[0]
-
-
 def fig14_15_setup(path: PathLike, yd2_m: float = 0.4, fig15_center: str = "A",
-                   scenario: str = "fig16_base") -> Path:
+                   scenario: str = "fig16_base", poses: SetupPoses | None = None) -> Path:
     """Fig. 14 (left): the circles of the centres A, B, C (Eq. 36) with each initial arm, elbow
     at y_d2 = y_2(0) = ``yd2_m`` and hand at the centre. Fig. 15 (right): the 17 brace positions
     w1..w17 (y_d2 = 0.20 ... 1.00 m) with the initial arm of each for centre ``fig15_center``;
     positions the sweep does not run (no initial pose, links 1-2 flat on the floor, the circle
-    out of reach of links 3-4: the checks of :func:`bracing.experiments.optimum.evaluate_point`)
-    are marked on the floor with the reason in the legend and their arm dotted. Initial poses
-    come from the scenario's inverse kinematics (``Simulation.q0``)."""
-    from bracing.experiments.optimum import CENTERS
+    out of reach of links 3-4: the checks of :func:`bracing.evaluate.evaluate`) are marked on
+    the floor with the reason in the legend and their arm dotted.
 
+    The arms are computed by the experiments (:func:`bracing.experiments.optimum.setup_poses`,
+    the scenario's inverse kinematics): give them as ``poses``, or they are computed there from
+    ``yd2_m``, ``fig15_center`` and ``scenario``. This function only draws them."""
+    if poses is None:
+        from bracing.experiments.optimum import setup_poses
+
+        poses = setup_poses(yd2_m, fig15_center, scenario)
+    yd2_m, fig15_center = poses.yd2_m, poses.fig15_center
     fig = _figure(12.0, 4.8)
     ax14, ax15 = fig.subplots(1, 2)
-    robot = None
     lo, hi = np.array([0.0, 0.0]), np.array([0.0, 0.0])
-    for k, (name, c) in enumerate(CENTERS.items()):
+    for k, (name, pose) in enumerate(poses.fig14.items()):
+        c, why = pose.center_m, pose.status
         col = _center_color(name, k)
         cy, cz = _circle(c, 0.2)
         ax14.plot(cy, cz, "--", color=col, lw=1.0)
         ax14.plot(*c, "+", color=col, ms=8)
-        sim, why = _setup_pose(yd2_m, c, robot, scenario)
-        if sim is None:
+        if pose.scenario is None or pose.q0 is None:
             ax14.plot(*c, "x", color=col, ms=9, label=f"{name} {c}: no initial pose")
             continue
-        robot = sim.robot
-        pts = arm_points(sim.scenario, sim.q0, (1, 2))
+        pts = arm_points(pose.scenario, pose.q0, (1, 2))
         lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
         _draw_arm(ax14, pts, col, lw=3.2 - 1.0 * k,  # overlapping links 1-2 stay visible
                   label=f"case {name}: centre ({c[0]:g}, {c[1]:g}) m"
@@ -560,10 +527,10 @@ def fig14_15_setup(path: PathLike, yd2_m: float = 0.4, fig15_center: str = "A",
     cy, cz = _circle(c15, 0.2)
     ax15.plot(cy, cz, "--", color=TARGET_COLOR, lw=1.0,
               label=f"target, case {fig15_center} ({c15[0]:g}, {c15[1]:g}) m")
-    shades = [_cmap("viridis")(x) for x in np.linspace(0.0, 0.9, len(PAPER_YD2_M))]
+    shades = [_cmap("viridis")(x) for x in np.linspace(0.0, 0.9, len(poses.fig15))]
     failed: dict[str, list[int]] = {}
-    for k, y in enumerate(PAPER_YD2_M):
-        sim, why = _setup_pose(y, c15, robot, scenario)
+    for k, pose in enumerate(poses.fig15):
+        y, why = pose.yd2_m, pose.status
         label_y = -0.07 if k % 2 == 0 else -0.12
         ax15.annotate(f"w{k + 1}", (y, label_y), ha="center", fontsize=6, color=shades[k],
                       annotation_clip=False)
@@ -571,10 +538,9 @@ def fig14_15_setup(path: PathLike, yd2_m: float = 0.4, fig15_center: str = "A",
             failed.setdefault(why, []).append(k + 1)
             ax15.plot([y], [0.0], REASON_MARKERS.get(why, "x"), color="black", ms=7, zorder=7,
                       mfc="none")
-        if sim is None:
+        if pose.scenario is None or pose.q0 is None:
             continue
-        robot = sim.robot
-        pts = arm_points(sim.scenario, sim.q0, (1, 2))
+        pts = arm_points(pose.scenario, pose.q0, (1, 2))
         lo, hi = np.minimum(lo, pts.min(0)), np.maximum(hi, pts.max(0))
         if why:  # drawn, but the sweep does not run it
             ax15.plot(pts[:, 0], pts[:, 1], ":", color=shades[k], lw=0.9, alpha=0.8)
@@ -616,9 +582,7 @@ def fig16_22_energy(rows: Iterable[Mapping[str, Any]], payload_kg: float, path: 
     star (its value in the legend), the top axis names w1..w17, the paper's minimum (case A,
     Sec. 4.6) is a black diamond. Points that did not run (status != "ok") sit as markers on
     the bottom axis, one marker shape per reason (legend), coloured by centre."""
-    from bracing.experiments.optimum import PAPER as _PAPER
-
-    PAPER: dict[str, Any] = dict(_PAPER)
+    PAPER: dict[str, Any] = dict(PAPER_OPTIMUM)
     rows = [r for r in rows if abs(float(r["payload_kg"]) - payload_kg) < 1e-6]
     num = _fig_number(payload_kg)
     fig = _figure(10.5, 4.8)
@@ -676,7 +640,7 @@ def fig16_22_energy(rows: Iterable[Mapping[str, Any]], payload_kg: float, path: 
     ax.grid(alpha=0.3)
     ax.set_xlim(0.15, 1.05)
     top = ax.secondary_xaxis("top")
-    top.set_xticks(list(PAPER_YD2_M), [f"w{k + 1}" for k in range(len(PAPER_YD2_M))],
+    top.set_xticks(list(YD2_M), [f"w{k + 1}" for k in range(len(YD2_M))],
                    fontsize=6)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0), borderaxespad=0.0)
@@ -691,9 +655,7 @@ def optimum_summary(table_rows: Iterable[Mapping[str, Any]], path: PathLike) -> 
     [kJ] (right) over the payload M [kg], ours per centre A, B, C against the paper's values
     (case A; at M = 0 the paper's optimal y_d2 for B and C too). Our curves are dodged by
     ±0.012 kg so that equal values stay visible."""
-    from bracing.experiments.optimum import PAPER as _PAPER
-
-    PAPER: dict[str, Any] = dict(_PAPER)
+    PAPER: dict[str, Any] = dict(PAPER_OPTIMUM)
     groups: dict[str, list[Mapping[str, Any]]] = {}
     for r in table_rows:
         yc, zc = (float(v) for v in r["center"])
@@ -717,8 +679,6 @@ def optimum_summary(table_rows: Iterable[Mapping[str, Any]], path: PathLike) -> 
     for name, yd2 in PAPER["yd2_opt_0kg_m"].items():
         if name == "A":
             continue
-        from bracing.experiments.optimum import CENTERS
-
         ax_s.plot(0.0, CENTERS[name][0] - yd2, "D", color=_center_color(name, 0), mfc="none",
                   ms=10 + 3 * (name == "C"), label=f"paper, case {name} (M = 0)")
     ax_e.plot(M, np.asarray(PAPER["E_min_J"]) / 1e3, "D--", color=PAPER_COLOR, mfc="none",
@@ -741,12 +701,13 @@ def all_figures(out_dir: PathLike, energy_exp: EnergyExperiment | None = None,
                 tracking_exp: TrackingExperiment | None = None,
                 sweep_rows: Sequence[Mapping[str, Any]] | None = None,
                 table_rows: Sequence[Mapping[str, Any]] | None = None,
-                setup: bool = True) -> dict[str, str]:
+                setup: bool | SetupPoses = True) -> dict[str, str]:
     """Every figure the given data allow, written to ``out_dir``; returns {key: path} with keys
     ``fig03``, ``fig04``, ``fig05``, ``fig06``, ``fig07``, ``fig08``, ``fig09``, ``fig10``,
-    ``fig11_13``, ``fig14_15`` (when ``setup``), ``fig16`` ... ``fig22`` (one per payload
-    present in ``sweep_rows``), ``optimum`` — the keys :func:`bracing.report.write_report`
-    places in its sections."""
+    ``fig11_13``, ``fig14_15`` (when ``setup``: the arms of
+    :func:`bracing.experiments.optimum.setup_poses`, or True to compute them there),
+    ``fig16`` ... ``fig22`` (one per payload present in ``sweep_rows``), ``optimum`` — the keys
+    :func:`bracing.report.write_report` places in its sections."""
     out = Path(out_dir)
     figs: dict[str, str] = {}
     if energy_exp is not None:
@@ -770,7 +731,8 @@ def all_figures(out_dir: PathLike, energy_exp: EnergyExperiment | None = None,
         figs["fig11_13"] = str(fig11_13_convergence(tracking_exp, out / "fig11_13_conv.png",
                                                     free_name=free))
     if setup:
-        figs["fig14_15"] = str(fig14_15_setup(out / "fig14_15_setup.png"))
+        poses = None if isinstance(setup, bool) else setup
+        figs["fig14_15"] = str(fig14_15_setup(out / "fig14_15_setup.png", poses=poses))
     if sweep_rows:
         payloads = sorted({round(float(r["payload_kg"]), 9) for r in sweep_rows})
         for m in payloads:

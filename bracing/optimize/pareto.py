@@ -17,13 +17,14 @@ from typing import Any
 
 import numpy as np
 
+from bracing.engines import check_engine
 from bracing.errors import InvalidParameter
 from bracing.optimize.evaluate import DEFAULT_ENGINE
 from bracing.optimize.evaluator import Evaluation, Evaluator
-from bracing.optimize.executor import Executor
 from bracing.optimize.objective import ENERGY_KEY, TRACKING_KEY, Objective
-from bracing.optimize.search import check_engine, scan_grid
+from bracing.optimize.search import scan_grid
 from bracing.optimize.variables import Variable, check_variables
+from bracing.sweep.executors import Executor
 
 #: scan points per variable of the Pareto scan, by the number of variables
 DEFAULT_PARETO_POINTS = {1: 13, 2: 7}
@@ -63,7 +64,7 @@ class ParetoResult:
     def plot(self, path: str | os.PathLike[str]) -> Path:
         """A PNG of RMS hand error [mm] against E* [J]: every feasible point, the front joined
         and labelled with its values. Written whole or not at all."""
-        from bracing.optimize._plotting import figure, save_atomic
+        from bracing.canvas import figure, save_atomic
 
         fig = figure(7.0, 5.0)
         ax = fig.add_subplot()

@@ -14,6 +14,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from bracing import paper
 from bracing.errors import InvalidParameter
 
 #: Decimals of the coordinates in a point's key: 1 mm for positions, 1 g for payloads.
@@ -70,6 +71,14 @@ class SweepPoint:
             f"yd2={_key_number(self.yd2_m)}|yc={_key_number(yc)}"
             f"|zc={_key_number(zc)}|m={_key_number(self.payload_kg)}"
         )
+
+    def overrides(self) -> list[str]:
+        """The scenario overrides that make the point, as the paper's sweep sets it (Sec. 4.6):
+        the first brace starts at and holds y_d2 on the floor, the target circle and the hand's
+        start at the centre (y_c, z_c), the payload M."""
+        y, (yc, zc), m = self.yd2_m, self.center_m, self.payload_kg
+        return [f"braces.0.initial_m=[{y},0.0]", f"braces.0.target_m=[{y},0.0]",
+                f"target.center_m=[{yc},{zc}]", f"hand.initial_m=[{yc},{zc}]", f"payload_kg={m}"]
 
     def to_dict(self) -> dict[str, Any]:
         """The point as the store's leading columns: key, yd2_m, yc_m, zc_m [m], payload_kg [kg]."""
@@ -136,11 +145,11 @@ def _check_unique(points: Sequence[SweepPoint]) -> None:
 
 
 #: The paper's brace positions yd2: 0.20 to 1.00 m in steps of 0.05 m (17 values).
-PAPER_YD2_M: tuple[float, ...] = tuple(round(0.20 + 0.05 * i, 12) for i in range(17))
+PAPER_YD2_M: tuple[float, ...] = paper.YD2_M
 #: The paper's target centres A, B, C (yc, zc) [m].
-PAPER_CENTERS_M: tuple[tuple[float, float], ...] = ((0.8, 0.5), (0.9, 0.5), (1.0, 0.5))
+PAPER_CENTERS_M: tuple[tuple[float, float], ...] = tuple(paper.CENTERS.values())
 #: The paper's payloads: 0 to 1.2 kg in steps of 0.2 kg (7 values).
-PAPER_PAYLOADS_KG: tuple[float, ...] = tuple(round(0.2 * i, 12) for i in range(7))
+PAPER_PAYLOADS_KG: tuple[float, ...] = paper.PAYLOADS_KG
 
 
 def paper_grid() -> list[SweepPoint]:

@@ -15,8 +15,9 @@ import numpy as np
 from bracing import outputs
 from bracing.experiments.beyond import run_beyond
 from bracing.experiments.energy import EnergyExperiment, run_energy
-from bracing.experiments.optimum import CENTERS, FIELDS, evaluate_point
+from bracing.experiments.optimum import FIELDS, evaluate_point, setup_poses
 from bracing.experiments.tracking import STARTS, TrackingExperiment, run_tracking
+from bracing.paper import CENTERS, PAYLOADS_KG, YD2_M
 
 
 @dataclass(frozen=True)
@@ -47,10 +48,8 @@ class ReproduceSettings:
 
     @classmethod
     def full(cls, workers: int | None = None, engine: str | None = None) -> ReproduceSettings:
-        return cls(False, tuple(range(9)), 30.0,
-                   tuple(round(0.20 + 0.05 * k, 2) for k in range(17)),
-                   tuple(CENTERS.values()), tuple(round(0.2 * k, 1) for k in range(7)), 30.0,
-                   workers, engine)
+        return cls(False, tuple(range(9)), 30.0, YD2_M, tuple(CENTERS.values()), PAYLOADS_KG,
+                   30.0, workers, engine)
 
     @classmethod
     def quick_settings(cls, workers: int | None = None,
@@ -117,6 +116,7 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
         _stage(f"bracing-position optimisation, Fig. 14-22: {n_pts} runs")
         t0 = time.perf_counter()
         rows = run_sweep_stage(settings, store, progress)
+        poses = setup_poses()   # the initial arms of Fig. 14-15
         timings["sweep_s"] = time.perf_counter() - t0
         table = optimum_table(rows)
 
@@ -129,7 +129,7 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
 
         _stage("figures, replay, report")
         t0 = time.perf_counter()
-        figs = plots.all_figures(tmp, en, tr, rows, table)
+        figs = plots.all_figures(tmp, en, tr, rows, table, setup=poses)
         figs.update({k: str(tmp / v) for k, v in all_beyond_figures(tmp, by).items()})
         replay_name = _write_replay(tmp, tr)
         timings["figures_s"] = time.perf_counter() - t0
