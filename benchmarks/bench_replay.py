@@ -71,9 +71,8 @@ def bench_synthetic(repeat: int, fps: float) -> None:
 
 
 def _simulated(scenario: str, mode: str, duration_s: float) -> ReplayRun:
-    from bracing.simulate import simulate
-
     from bracing.scenario import load_scenario
+    from bracing.simulation import simulate
 
     result = simulate(load_scenario(scenario, [f"mode={mode}", f"duration_s={duration_s}"]))
     return as_replay_run(result)
