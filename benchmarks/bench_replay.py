@@ -9,9 +9,14 @@ Run: ``python benchmarks/bench_replay.py [--repeat N] [--duration S] [--skip-sce
 2. The page of ``bracing replay SCENARIO [--twin] --html FILE`` for the shipped scenarios
    (simulated for ``--duration`` s, default 30): UR5 alone, UR5 with its twin, Panda with its
    twin, the paper's planar arm (fig4_braced) with its twin. Each size is printed next to the
-   baseline measured in the same run, the page with every mesh file embedded in every command
-   that draws it (meshcat's own layout, and ours before mesh files were stored once). Budget:
-   the UR5 twin page <= 8 MB.
+   baseline measured in the same run, the page with every mesh's arrays embedded in every
+   command that draws it (meshcat's own layout). Budget: the UR5 twin page <= 8 MB. Measured
+   before the meshes became vertices and faces (issue 14; the page then held the mesh files):
+   UR5 4.53 MB, UR5 + twin 5.33 MB, Panda + twin 8.02 MB, planar4r + twin 2.36 MB.
+3. Reading meshes (``--skip-scenarios`` skips it too): the safe loader
+   (:func:`bracing.replay.meshes.load_mesh`, cold) on every visual mesh of the UR5, the Panda
+   and the Z1, against coal's assimp loader (Pinocchio's) on the same files in the same run;
+   and the time to refuse a 300 MB (sparse) STL, which is never read.
 """
 
 from __future__ import annotations
@@ -100,6 +105,46 @@ def bench_scenarios(duration_s: float, fps: float) -> None:
                   f"{UR5_TWIN_BUDGET_MB:g} MB budget")
 
 
+def bench_meshes(robots: tuple[str, ...] = ("ur5", "panda", "z1")) -> None:
+    import os
+
+    import coal
+
+    from bracing.replay import meshes
+    from bracing.robots import resolve_robot
+
+    print(f"\nmesh reading (cold; best of 3){'':6s} {'files':>5s} {'MB':>6s} {'safe s':>7s} "
+          f"{'assimp s':>8s} {'ratio':>6s}")
+    for name in robots:
+        src = resolve_robot(name)
+        refs = list({os.path.realpath(r.path): r
+                     for r in meshes.visual_mesh_refs(src.urdf_path, src.package_dirs)}.values())
+        size = sum(os.path.getsize(r.path) for r in refs) / 1e6
+        ours, theirs = [], []
+        for _ in range(3):
+            meshes._CACHE.clear()
+            t0 = time.perf_counter()
+            for r in refs:
+                meshes.load_mesh(r.path, r.where)
+            ours.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            for r in refs:
+                coal.MeshLoader().load(os.path.realpath(r.path), np.ones(3))
+            theirs.append(time.perf_counter() - t0)
+        print(f"{name:36s} {len(refs):5d} {size:6.2f} {min(ours):7.2f} {min(theirs):8.2f} "
+              f"{min(ours) / min(theirs):6.2f}")
+    with tempfile.TemporaryDirectory() as tmp:
+        big = Path(tmp) / "big.stl"
+        with open(big, "wb") as f:
+            f.truncate(300_000_000)
+        ref = meshes.MeshRef("link", "link_0", "big.stl", big)
+        t0 = time.perf_counter()
+        try:
+            meshes.check_mesh_files([ref])
+        except meshes.ReplayError as exc:
+            print(f"300 MB STL refused in {1e3 * (time.perf_counter() - t0):.2f} ms: {exc}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=5)
@@ -112,6 +157,7 @@ def main() -> None:
     bench_synthetic(args.repeat, args.fps)
     if not args.skip_scenarios:
         bench_scenarios(args.duration, args.fps)
+        bench_meshes()
 
 
 if __name__ == "__main__":

@@ -131,13 +131,28 @@ def decoded_commands(page: str) -> list[dict]:
     return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
 
 
-def page_meshes(page: str) -> list[bytes | str]:
-    """The mesh files embedded in a static replay page (gzip, base64), inflated: text files as
-    str, binary ones as bytes, in the order the commands' ``bracing_mesh`` indices count."""
-    entries = re.findall(r'^\["([tb])", "([A-Za-z0-9+/=]+)"\],?$', page, flags=re.M)
-    files = [gzip.decompress(base64.b64decode(b)) for _, b in entries]
-    return [f.decode("utf-8") if kind == "t" else f for (kind, _), f in zip(entries, files,
-                                                                          strict=True)]
+def page_meshes(page: str) -> list[bytes]:
+    """The meshes embedded in a static replay page (gzip, base64), inflated, in the order the
+    commands' ``bracing_mesh`` indices count."""
+    entries = re.findall(r'^\["b", "([A-Za-z0-9+/=]+)"\],?$', page, flags=re.M)
+    return [gzip.decompress(base64.b64decode(b)) for b in entries]
+
+
+_TYPED = {"Float32Array": "<f4", "Uint32Array": "<u4", "Uint16Array": "<u2", "Int8Array": "i1"}
+
+
+def mesh_arrays(geometry: dict, meshes: list[bytes]) -> dict[str, np.ndarray]:
+    """A stored BufferGeometry's arrays, read from its mesh by their byte ranges, as the page's
+    script does: {"position": (V, 3), "normal": (V, 3) in [-1, 1], "uv"?, "index": (3 T,)}."""
+    blob = meshes[geometry["bracing_mesh"]]
+    data = geometry["data"]
+    out = {}
+    for name, a in [*data["attributes"].items(), ("index", data["index"])]:
+        start, length = a["bracing_bytes"]
+        values = np.frombuffer(blob[start:start + length], dtype=_TYPED[a["type"]])
+        values = values / 127.0 if a.get("normalized") else values
+        out[name] = values.reshape(-1, a["itemSize"]) if a["itemSize"] > 1 else values
+    return out
 
 
 def quat_matrix(xyzw: np.ndarray) -> np.ndarray:
@@ -582,9 +597,15 @@ def test_cli_replays_a_panda_run_with_locked_joints(tmp_path: Path) -> None:
             np.testing.assert_allclose(rot, vdata.oMg[i].rotation, atol=1e-5)
 
 
-def test_static_page_stores_each_mesh_file_once(tmp_path: Path) -> None:
+def test_static_page_stores_each_mesh_once_as_the_vertices_and_faces_of_its_file(
+        tmp_path: Path) -> None:
     """Two Panda runs draw 22 mesh geometries from 10 files (both fingers use finger.dae): the
-    page holds each file once, byte for byte, and every command that draws a mesh names it."""
+    page holds each mesh once, as vertices and triangles (no file: no COLLADA text), and every
+    command that draws a mesh names it. Each mesh is the one assimp (coal, Pinocchio's own
+    loader, an independent parser) reads from that geometry's file: the same points to 1e-6 m
+    and the same number of triangles."""
+    from scipy.spatial import cKDTree
+
     t = np.array([0.0, 1.0])
     q = np.tile([0.0, 1.0, -0.95, 0.0, 3.3, 0.6], (2, 1))
     runs = [ReplayRun(label=f"panda {k}", robot="panda", payload_kg=0.0, t=t, q=q,
@@ -592,25 +613,35 @@ def test_static_page_stores_each_mesh_file_once(tmp_path: Path) -> None:
                       target_center=[0.8, 0.0, 0.45], target_radius_m=0.03,
                       locked_joints=PANDA_LOCKED) for k in (1, 2)]
     page = scene_html(runs, fps=2.0)
+    assert "<COLLADA" not in page and "COLLADA" not in "".join(
+        m.decode("latin-1") for m in page_meshes(page))
     commands = decoded_commands(page)
-    files = page_meshes(page)
+    meshes = page_meshes(page)
     _, visual = reduced_panda(PANDA_LOCKED)
-    on_disk = {Path(g.meshPath).read_text(encoding="utf-8") for g in visual.geometryObjects}
-    assert visual.ngeoms == 11 and len(on_disk) == 10
-    assert sorted(files) == sorted(on_disk)  # each file once, unchanged
+    assert visual.ngeoms == 11 and len({g.meshPath for g in visual.geometryObjects}) == 10
+    assert len(meshes) == 10  # each mesh once
     refs = []
     for c in commands:
         if c["type"] == "set_object":
-            obj = c["object"]["object"]
-            if obj.get("type") == "_meshfile_object":
-                assert "data" not in obj
-                refs.append((c["path"], obj["bracing_mesh"]))
+            assert c["object"]["object"]["type"] != "_meshfile_object"
+            for geometry in c["object"]["geometries"]:
+                if "bracing_mesh" in geometry:
+                    assert "array" not in geometry["data"]["index"]
+                    refs.append((c["path"], geometry))
     assert len(refs) == 22
-    for path, index in refs:  # the reference names the file of that geometry
+    for path, geometry in refs:  # the reference names the mesh of that geometry's file
         geom = visual.geometryObjects[visual.getGeometryId(path.rsplit("/", 1)[-1])]
-        assert files[index] == Path(geom.meshPath).read_text(encoding="utf-8")
+        arrays = mesh_arrays(geometry, meshes)
+        want = np.asarray(geom.geometry.vertices())  # coal's (assimp's) vertices [m]
+        got = arrays["position"].astype(float)
+        assert len(arrays["index"]) == 3 * geom.geometry.num_tris
+        assert arrays["index"].max() == len(got) - 1
+        for a, b in ((got, want), (want, got)):  # the same set of points
+            assert cKDTree(b).query(a)[0].max() < 1e-6, path
+        n = np.linalg.norm(arrays["normal"], axis=1)
+        assert np.all(np.abs(n - 1.0) < 0.02)  # int8 unit normals
     inline = scene_html(runs, fps=2.0, _inline_meshes=True)
-    assert len(page) < 0.3 * len(inline)  # measured 0.26 (benchmarks/bench_replay.py)
+    assert len(page) < 0.3 * len(inline)  # measured 0.23 (benchmarks/bench_replay.py)
 
 
 def test_notebook_view_has_a_one_line_text_form(run_dir: Path) -> None:

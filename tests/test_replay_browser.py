@@ -356,3 +356,62 @@ def test_page_without_decompression_stream_says_so_and_still_animates(browser,
         assert not errors, errors
     finally:
         page.close()
+
+
+# ------------------------------------------------------------ meshes drawn whole (issue 14)
+READ_MESHES = """(root) => {
+  const visuals = viewer.scene_tree.children.meshcat.children[root].children.arm.children
+    .visuals.children;
+  const out = {};
+  for (const g in visuals) {
+    const holder = visuals[g].children['<object>'];
+    if (holder === undefined) continue;
+    const o = holder.object, geo = o.geometry;
+    const corners = geo.index ? geo.index.count : geo.attributes.position.count;
+    const mats = Array.isArray(o.material) ? o.material : [o.material];
+    const isMat = (m) => !!(m && m.isMaterial);
+    const groups = geo.groups.length ? geo.groups : [{start: 0, count: corners,
+                                                      materialIndex: 0}];
+    out[g] = {triangles: corners / 3,
+              drawn: groups.filter((x) => isMat(mats[x.materialIndex]))
+                           .reduce((n, x) => n + x.count / 3, 0),
+              colors: mats.filter(isMat).map((m) => m.color.getHex())};
+  }
+  return out;
+}"""
+
+
+def test_every_ur5_mesh_is_drawn_whole(browser, tmp_path: Path) -> None:
+    """Every UR5 visual (COLLADA, several materials each) is drawn with all the triangles
+    assimp (coal) reads from its file, each under a material of its own file: meshcat's own
+    COLLADA path gave some of them a nested material list, and those parts were not drawn."""
+    import re as regex
+
+    from bracing.replay import load_robot
+
+    t = np.array([0.0, 1.0])
+    run = ReplayRun(label="ur5", robot="ur5", payload_kg=0.0, t=t,
+                    q=np.tile([0.0, -1.2, 1.5, -0.3, 1.57, 0.0], (2, 1)), fn=np.zeros((2, 0)),
+                    brace_frames=(), surfaces=(), hand_frame="tool0",
+                    target_center=[0.4, 0.1, 0.3], target_radius_m=0.05)
+    html = write_html([run], tmp_path / "ur5.html", 2.0)
+    page, errors, requests = open_page(browser, html.resolve().as_uri(), block_network=True)
+    try:
+        got = page.evaluate(READ_MESHES, root_names([run])[0])
+        assert not errors, errors
+        assert not requests, requests
+    finally:
+        page.close()
+    visual = load_robot(run).visual_model
+    assert sorted(got) == sorted(g.name for g in visual.geometryObjects)
+    for geom in visual.geometryObjects:
+        mesh = got[geom.name]
+        assert mesh["drawn"] == mesh["triangles"] == geom.geometry.num_tris, (geom.name, mesh)
+        # its colours are the diffuse colours its file declares (read here with a regex), to
+        # one step of 1/255 per channel
+        text = Path(geom.meshPath).read_text()
+        declared = 255 * np.array(regex.findall(
+            r'<color sid="diffuse">([\d.e-]+) ([\d.e-]+) ([\d.e-]+)', text), dtype=float)
+        for color in mesh["colors"]:
+            rgb = np.array([color >> 16, (color >> 8) & 255, color & 255])
+            assert np.abs(declared - rgb).max(axis=1).min() <= 1.0, (geom.name, hex(color))

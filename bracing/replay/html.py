@@ -1,11 +1,13 @@
 """The static HTML replay, without a server: recording, :func:`scene_html`, :func:`write_html`,
 and :func:`show` for a notebook cell.
 
-The page holds meshcat's viewer script, every mesh file once (gzip, base64), and every scene
-command (msgpack, base64). When it loads it inflates the meshes (the browser's
-``DecompressionStream``), then applies the commands in order; a command that draws a mesh names
-it by its index instead of carrying the file, so a mesh that several geometries or runs use
-(both Panda fingers, a run and its twin) is stored once. No server, no network.
+The page holds meshcat's viewer script, every mesh once (its vertex, normal, texture-coordinate
+and index arrays, concatenated, gzip, base64), and every scene command (msgpack, base64). No
+mesh file is stored: the meshes are vertices and faces read by :mod:`bracing.replay.meshes`.
+When the page loads it inflates the meshes (the browser's ``DecompressionStream``), then applies
+the commands in order; a command that draws a mesh names it by its index, and each of its arrays
+by a byte range, instead of carrying them, so a mesh that several geometries or runs use (both
+Panda fingers, a run and its twin) is stored once. No server, no network.
 """
 
 from __future__ import annotations
@@ -28,23 +30,26 @@ import umsgpack
 from meshcat.servers.tree import SceneTree, find_node, walk
 
 from bracing.replay.kinematics import DEFAULT_FPS
+from bracing.replay.meshes import PACKED
 from bracing.replay.run import ReplayError, _as_runs
 from bracing.replay.scene import ARROW_M_PER_N, build_scene
 
-#: meshcat's mesh-file objects and geometries; their ``data`` is the file's text or bytes
-_MESH_TYPES = ("_meshfile_object", "_meshfile_geometry")
-#: key of a mesh-file reference in a stored command (an index into the page's meshes)
+#: meshcat's mesh-file objects and geometries (a file's text or bytes): never in a page
+_MESH_FILE_TYPES = ("_meshfile", "_meshfile_object", "_meshfile_geometry")
+#: key of a mesh reference in a stored command (an index into the page's meshes)
 MESH_REF = "bracing_mesh"
+#: key of an array's byte range [offset, length] in its mesh (replaces its ``array``)
+BYTES_REF = "bracing_bytes"
 _GZIP_LEVEL = 5  # measured on the Panda's 10.5 MB of meshes: 3.8 MB in 0.8 s (level 9: 5 s)
 
 
-_COMPRESSED: OrderedDict[bytes, str] = OrderedDict()  # sha256 of a mesh file -> gzip base64
+_COMPRESSED: OrderedDict[bytes, str] = OrderedDict()  # sha256 of a mesh -> gzip base64
 _COMPRESSED_MAX = 64  # files kept (a Panda has 10, a UR5 7)
 
 
 def _gzip_b64(content: bytes) -> str:
-    """A mesh file, gzip-compressed (reproducibly: no time stamp) and base64-encoded; the last
-    files compressed are kept, so a second page of the same robot costs no compression."""
+    """A mesh's arrays, gzip-compressed (reproducibly: no time stamp) and base64-encoded; the
+    last meshes compressed are kept, so a second page of the same robot costs no compression."""
     digest = hashlib.sha256(content).digest()
     if digest in _COMPRESSED:
         _COMPRESSED.move_to_end(digest)
@@ -57,32 +62,31 @@ def _gzip_b64(content: bytes) -> str:
 
 
 class _MeshStore:
-    """The mesh files of one page, each stored once (keyed by its content)."""
+    """The meshes of one page (their arrays, concatenated), each stored once (keyed by its
+    content)."""
 
     def __init__(self) -> None:
-        self._index: dict[tuple[bool, bytes], int] = {}
-        self.files: list[tuple[bool, bytes]] = []  # (is text, content)
+        self._index: dict[bytes, int] = {}
+        self.files: list[bytes] = []
 
-    def add(self, data: str | bytes) -> int:
-        """Index of the file ``data`` (text or bytes), stored at its first use."""
-        is_text = isinstance(data, str)
-        content = data.encode("utf-8") if isinstance(data, str) else bytes(data)
-        key = (is_text, hashlib.sha256(content).digest())
+    def add(self, content: bytes) -> int:
+        """Index of the mesh ``content``, stored at its first use."""
+        key = hashlib.sha256(content).digest()
         if key not in self._index:
             self._index[key] = len(self.files)
-            self.files.append((is_text, content))
+            self.files.append(content)
         return self._index[key]
 
     def entries(self) -> list[str]:
-        """The page's ``meshes`` array entries: ``["t" | "b", gzip base64]``."""
-        return [f'["{"t" if is_text else "b"}", "{_gzip_b64(content)}"]'
-                for is_text, content in self.files]
+        """The page's ``meshes`` array entries: ``["b", gzip base64]``."""
+        return [f'["b", "{_gzip_b64(content)}"]' for content in self.files]
 
 
 class _SceneRecorder:
     """Stands in for meshcat's ``ViewerWindow``: keeps the scene tree in process, the way
     meshcat-server does, and writes the static HTML itself (no server process, no ports).
-    Mesh files go to a :class:`_MeshStore`; the stored commands refer to them by index."""
+    Meshes go to a :class:`_MeshStore`; the stored commands refer to them by index. A command
+    that would carry a mesh file as it is (meshcat's ``_meshfile_*``) is refused."""
 
     web_url = ""
 
@@ -93,18 +97,37 @@ class _SceneRecorder:
         self.inline_meshes = inline_meshes  # meshcat's own layout: every command its file
 
     def _refer_to_meshes(self, data: dict[str, Any]) -> None:
+        """Move each mesh's arrays into the page's mesh store: the geometry keeps its arrays'
+        types and sizes, and names its mesh (``MESH_REF``) and each array's bytes in it."""
         obj = data.get("object")
         if not isinstance(obj, dict):
             return
         for item in [obj.get("object"), *(obj.get("geometries") or [])]:
-            if (isinstance(item, dict) and item.get("type") in _MESH_TYPES
-                    and isinstance(item.get("data"), (str, bytes))):
-                item[MESH_REF] = self.meshes.add(item.pop("data"))
+            if isinstance(item, dict) and item.pop(PACKED, False) and not self.inline_meshes:
+                arrays = [*item["data"]["attributes"].values(), item["data"]["index"]]
+                blob = bytearray()
+                for array in arrays:
+                    raw = array.pop("array").data
+                    array[BYTES_REF] = [len(blob), len(raw)]
+                    blob += raw + b"\0" * (-len(raw) % 4)  # each array starts 4-byte aligned
+                item[MESH_REF] = self.meshes.add(bytes(blob))
+
+    @staticmethod
+    def _refuse_mesh_files(data: dict[str, Any]) -> None:
+        obj = data.get("object")
+        parts = [obj.get("object"), *(obj.get("geometries") or [])] if isinstance(obj, dict) \
+            else []
+        for item in parts:
+            if isinstance(item, dict) and item.get("type") in _MESH_FILE_TYPES:
+                raise ReplayError(f"replay: a mesh file reached the page unconverted "
+                                  f"({item.get('format', '?')}); meshes must come from "
+                                  "bracing.replay.meshes")
 
     def send(self, command: Any) -> None:
         data = command.lower()
         kind, path = data["type"], [p for p in data["path"].split("/") if p]
-        if kind == "set_object" and not self.inline_meshes:
+        if kind == "set_object":
+            self._refuse_mesh_files(data)
             self._refer_to_meshes(data)
         packed = umsgpack.packb(data)
         if kind == "set_animation":
@@ -177,19 +200,27 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
   }} else {{
     files = await Promise.all(meshes.map(async function (m) {{
       var stream = new Blob([bytes(m[1])]).stream().pipeThrough(new DecompressionStream("gzip"));
-      var raw = new Uint8Array(await new Response(stream).arrayBuffer());
-      return m[0] === "t" ? new TextDecoder().decode(raw) : raw;
+      return new Uint8Array(await new Response(stream).arrayBuffer());
     }}));
   }}
+  var types = {{Float32Array: Float32Array, Uint32Array: Uint32Array, Uint16Array: Uint16Array,
+               Int8Array: Int8Array}};
+  function fill(a, bytes) {{  // an array's values from its byte range in its mesh
+    var T = types[a.type], range = a.{bytes};
+    a.array = new T(bytes.buffer, bytes.byteOffset + range[0], range[1] / T.BYTES_PER_ELEMENT);
+    delete a.{bytes};
+  }}
   var handle = viewer.handle_command;
-  viewer.handle_command = function (cmd) {{  // put each referenced mesh file back in place
+  viewer.handle_command = function (cmd) {{  // put each referenced mesh back in place
     if (cmd.type === "set_object" && cmd.object) {{
       var parts = [cmd.object.object].concat(cmd.object.geometries || []);
       for (var k = 0; k < parts.length; k++) {{
         var o = parts[k];
         if (!o || o.{ref} === undefined) continue;
-        if (files[o.{ref}] === undefined) return;  // no mesh: leave this geometry out
-        o.data = files[o.{ref}];
+        var mesh = files[o.{ref}];
+        if (mesh === undefined) return;  // no mesh: leave this geometry out
+        for (var name in o.data.attributes) fill(o.data.attributes[name], mesh);
+        fill(o.data.index, mesh);
         delete o.{ref};
       }}
     }}
@@ -210,15 +241,15 @@ var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
 def _static_html(commands: Sequence[bytes], meshes: Sequence[str], title: str) -> str:
     blobs = ",\n".join(f'"{base64.b64encode(c).decode("ascii")}"' for c in commands)
     return _PAGE.format(title=html.escape(title), viewer_js=_viewer_js(), commands=blobs,
-                        meshes=",\n".join(meshes), ref=MESH_REF)
+                        meshes=",\n".join(meshes), ref=MESH_REF, bytes=BYTES_REF)
 
 
 def scene_html(runs: Any, fps: float = DEFAULT_FPS, *, arrow_m_per_n: float = ARROW_M_PER_N,
                title: str | None = None, _inline_meshes: bool = False) -> str:
     """The self-contained HTML replay of one run or several side by side (:func:`build_scene`).
 
-    ``_inline_meshes`` (for the benchmark's baseline) embeds every mesh file in every command
-    that draws it, as meshcat's own static HTML does.
+    ``_inline_meshes`` (for the benchmark's baseline) embeds every mesh's arrays in every
+    command that draws it, as meshcat's own static HTML does.
     """
     recorder = _SceneRecorder(_inline_meshes)
     vis = meshcat.Visualizer(window=recorder)

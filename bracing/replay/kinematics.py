@@ -7,13 +7,25 @@ hand, the brace points and every visual geometry are placed by forward kinematic
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+import os
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass, field
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 
 from bracing.errors import InvalidFrame, InvalidParameter, InvalidURDF
+from bracing.replay.meshes import (
+    MESH_SUFFIXES,
+    MeshRef,
+    SafeMesh,
+    check_mesh_files,
+    load_mesh,
+    visual_mesh_refs,
+)
 from bracing.replay.run import ReplayRun
 from bracing.robots import resolve_robot
 
@@ -50,10 +62,15 @@ class ReplayRobot:
     Attributes:
         model: the Pinocchio model; ``model.nq`` equals the run's joint columns.
         visual_model: the URDF visuals, attached to the joints of ``model``.
+        meshes: per visual that draws a mesh file (by its name in ``visual_model``), the mesh
+            as a page may carry it (:func:`bracing.replay.meshes.load_mesh`).
+        mesh_refs: per such visual, its file and link (how messages name it).
     """
 
     model: pin.Model
     visual_model: pin.GeometryModel
+    meshes: Mapping[str, SafeMesh] = field(default_factory=dict)
+    mesh_refs: Mapping[str, MeshRef] = field(default_factory=dict)
 
 
 def load_robot(run: ReplayRun) -> ReplayRobot:
@@ -68,11 +85,30 @@ def _load_robot(spec: str, locked_joints: tuple[str, ...]) -> ReplayRobot:
     dirs = [str(d) for d in source.package_dirs]
     try:
         model = pin.buildModelFromUrdf(str(source.urdf_path))
+    except (ValueError, RuntimeError) as exc:
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise InvalidURDF(f"robot: cannot load '{spec}' ({first})") from None
+    # every mesh file checked by its size, then read safely, before Pinocchio reads any
+    refs = visual_mesh_refs(source.urdf_path, source.package_dirs)
+    check_mesh_files(refs)
+    meshes = {ref.geometry: load_mesh(ref.path, ref.where) for ref in refs
+              if ref.path is not None and ref.path.suffix.lower() in MESH_SUFFIXES}
+    try:
         visual = pin.buildGeomFromUrdf(model, str(source.urdf_path), pin.GeometryType.VISUAL,
                                        package_dirs=dirs)
     except (ValueError, RuntimeError) as exc:
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InvalidURDF(f"robot: cannot load '{spec}' with its visuals ({first})") from None
+        raise InvalidURDF(_visual_error(spec, str(exc), refs)) from None
+    by_name = {ref.geometry: ref for ref in refs}
+    for geom in visual.geometryObjects:  # in case Pinocchio found a file other than ours
+        ref = by_name.get(geom.name)
+        path = Path(geom.meshPath)
+        if ref is None or path.suffix.lower() not in MESH_SUFFIXES:
+            continue
+        if ref.path is None or os.path.realpath(ref.path) != os.path.realpath(path):
+            ref = MeshRef(ref.link, ref.geometry, ref.filename, path)
+            check_mesh_files([ref])
+            by_name[geom.name] = ref
+            meshes[geom.name] = load_mesh(path, ref.where)
     if locked_joints:   # as the simulation did: held at their neutral value
         missing = [j for j in locked_joints if not model.existJointName(j)]
         if missing:
@@ -81,7 +117,30 @@ def _load_robot(spec: str, locked_joints: tuple[str, ...]) -> ReplayRobot:
                                f"'{spec}'; joints: {names}")
         ids = [model.getJointId(j) for j in locked_joints]
         model, visual = pin.buildReducedModel(model, visual, ids, pin.neutral(model))
-    return ReplayRobot(model, visual)
+    return ReplayRobot(model, visual, meshes, by_name)
+
+
+def _visual_error(spec: str, message: str, refs: list[MeshRef]) -> str:
+    """Pinocchio's (or coal's) multi-line error on a robot's visuals, as one line that names
+    the mesh file and its link and visual."""
+    lines = [x.strip() for x in message.splitlines() if x.strip()]
+    missing = re.match(r"Mesh (.*) could not be found\.", lines[0]) if lines else None
+    if missing:
+        for ref in refs:
+            if ref.filename == missing.group(1):
+                return (f"robot: {ref.where}: no such file (searched the URDF's folder and "
+                        "the package folders)")
+    at = next((k for k, x in enumerate(lines) if "Could not load resource" in x), None)
+    if at is not None:  # coal: "message: Could not load resource PATH", then assimp's reason
+        path = lines[at].split("Could not load resource", 1)[1].strip()
+        reason = lines[at + 1] if at + 1 < len(lines) else ""
+        why = reason if reason and not reason.startswith("Hint:") else "unreadable"
+        for ref in refs:
+            if ref.path is not None and os.path.realpath(ref.path) == os.path.realpath(path):
+                return f"robot: {ref.where} does not load: {why}"
+        return f"robot: mesh '{path}' of robot '{spec}' does not load: {why}"
+    first = lines[0] if lines else "unknown error"
+    return f"robot: cannot load '{spec}' with its visuals ({first})"
 
 
 def _frame_id(model: pin.Model, name: str, what: str) -> int:

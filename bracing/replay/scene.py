@@ -2,7 +2,8 @@
 
 Per run, under ``/meshcat/<root>``: the arm's URDF visuals, the hand marker and its path, the
 target circle, the brace surfaces, the brace points with their force arrows, and a label; all
-moving parts are animated from :func:`bracing.replay.kinematics.replay_frames`.
+moving parts are animated from :func:`bracing.replay.kinematics.replay_frames`. Mesh visuals are
+drawn from their vertices and faces (:mod:`bracing.replay.meshes`), never from their files.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import meshcat
@@ -18,10 +20,12 @@ import meshcat.geometry as mg
 import numpy as np
 import pinocchio as pin
 from pinocchio.visualize import MeshcatVisualizer
+from pinocchio.visualize.meshcat_visualizer import hasMeshFileInfo
 
 from bracing.errors import InvalidParameter
 from bracing.replay.animation import _Animation
-from bracing.replay.kinematics import DEFAULT_FPS, ReplayFrames, replay_frames
+from bracing.replay.kinematics import DEFAULT_FPS, ReplayFrames, ReplayRobot, replay_frames
+from bracing.replay.meshes import PageMeshes, load_mesh, mesh_object
 from bracing.replay.run import ReplayRun, _as_runs, _unit
 
 #: arrow length per newton of normal force [m/N]
@@ -159,11 +163,12 @@ def build_scene(vis: meshcat.Visualizer, runs: Any, fps: float = DEFAULT_FPS, *,
     layout = _layout(run_list, frames)
     roots = root_names(run_list)
     anim = _Animation(fps, max(len(f.t) for f in frames))
+    page = PageMeshes()
     vis.delete()
     for i, (run, fr, root) in enumerate(zip(run_list, frames, roots, strict=True)):
         color = RUN_COLORS[i % len(RUN_COLORS)]
         vis[root].set_transform(_pose(translation=layout.offsets[i] - layout.target))
-        _draw_arm(vis, anim, fr, root)
+        _draw_arm(vis, anim, fr, root, page)
         _draw_hand(vis, anim, fr, root, color, fps)
         _draw_braces(vis, anim, run, fr, root, arrow_m_per_n)
         _draw_static(vis, run, fr, root, color, layout)
@@ -173,12 +178,58 @@ def build_scene(vis: meshcat.Visualizer, runs: Any, fps: float = DEFAULT_FPS, *,
     rel = layout.view * layout.distance_m  # the camera's position, z up
     vis["/Cameras/default/rotated/<object>"].set_property("position", [rel[0], rel[2], -rel[1]])
     vis.set_animation(anim, play=True, repetitions=1_000_000)
+    page.report()
     return roots
 
 
-def _draw_arm(vis: meshcat.Visualizer, anim: _Animation, fr: ReplayFrames, root: str) -> None:
+def _visual_material(geom: pin.GeometryObject) -> mg.MeshPhongMaterial:
+    """The material Pinocchio's meshcat visualiser gives a visual: its URDF colour (or
+    Pinocchio's default grey), its opacity, and its Phong terms when the URDF overrides them."""
+    def to_int(c: Any) -> int:
+        return int(c[0] * 255) * 256**2 + int(c[1] * 255) * 256 + int(c[2] * 255)
+
+    rgba = np.asarray(geom.meshColor, dtype=float)
+    material = mg.MeshPhongMaterial(color=to_int(rgba))
+    if float(rgba[3]) != 1.0:
+        material.transparent, material.opacity = True, float(rgba[3])
+    phong = geom.meshMaterial
+    if geom.overrideMaterial and isinstance(phong, pin.GeometryPhongMaterial):
+        material.properties.update(emissive=to_int(phong.meshEmissionColor),
+                                   specular=to_int(phong.meshSpecularColor),
+                                   shininess=phong.meshShininess * 100.0)
+    return material
+
+
+class _Visualizer(MeshcatVisualizer):
+    """Pinocchio's meshcat visualiser, except that a mesh file is never sent as it is: each is
+    drawn from its :class:`bracing.replay.meshes.SafeMesh` (vertices and faces, textures only
+    from the mesh's own folder), counted against the page's cap."""
+
+    def __init__(self, robot: ReplayRobot, page: PageMeshes) -> None:
+        super().__init__(robot.model, pin.GeometryModel(), robot.visual_model)
+        self.robot, self.page = robot, page
+
+    def loadViewerGeometryObject(self, geometry_object: pin.GeometryObject,  # noqa: N802
+                                 geometry_type: pin.GeometryType, color: Any = None) -> None:
+        if not hasMeshFileInfo(geometry_object):
+            super().loadViewerGeometryObject(geometry_object, geometry_type, color)
+            return
+        mesh = self.robot.meshes.get(geometry_object.name)
+        ref = self.robot.mesh_refs.get(geometry_object.name)
+        where = ref.where if ref is not None else f"mesh '{geometry_object.meshPath}'"
+        if mesh is None:  # a visual no URDF <mesh> named (cannot happen for a URDF robot)
+            mesh = load_mesh(Path(geometry_object.meshPath), where)
+        self.page.add(mesh, where)
+        node = self.viewer[self.getViewerNodeName(geometry_object, geometry_type)]
+        # the file's own materials, as meshcat drew a COLLADA file, unless the URDF sets one
+        node.set_object(mesh_object(mesh, _visual_material(geometry_object),
+                                    use_file_materials=not geometry_object.overrideMaterial))
+
+
+def _draw_arm(vis: meshcat.Visualizer, anim: _Animation, fr: ReplayFrames, root: str,
+              page: PageMeshes) -> None:
     robot = fr.robot  # the model the frames were computed with (locked joints removed)
-    viz = MeshcatVisualizer(robot.model, pin.GeometryModel(), robot.visual_model)
+    viz = _Visualizer(robot, page)
     viz.initViewer(viewer=vis, open=False)
     viz.loadViewerModel(rootNodeName=f"{root}/arm")
     viz.display(fr.q[0])
