@@ -97,7 +97,7 @@ def _serve(argv: list[str], cwd: Path) -> None:
                 break
         assert "http://127.0.0.1:" in line, line
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=30) == 0
+        assert proc.wait(timeout=30) == 130  # "130 interrupted", as the README says
     finally:
         if proc.poll() is None:
             proc.kill()

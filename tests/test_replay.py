@@ -455,7 +455,8 @@ def test_cli_serve_listens_where_told_and_stops_on_ctrl_c(run_dir: Path, host: s
             with pytest.raises(urllib.error.URLError):
                 urllib.request.urlopen(f"http://127.0.0.1:{web_port}/static/", timeout=5)
         proc.send_signal(signal.SIGINT)
-        assert proc.wait(timeout=20) == 0
+        assert proc.wait(timeout=20) == 130  # Ctrl-C: "130 interrupted" (README)
+        assert proc.stdout.read().strip().endswith("meshcat: stopped")
         assert "warning" not in proc.stderr.read()  # loopback: nothing to warn about
         with pytest.raises(urllib.error.URLError):  # the server is gone too
             urllib.request.urlopen(url.group(1), timeout=5)

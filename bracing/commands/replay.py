@@ -4,6 +4,7 @@ page or in a live viewer."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import signal
 import sys
 import tempfile
@@ -31,8 +32,10 @@ SOURCE is an output folder written by "bracing simulate SCENARIO --out DIR", or 
 name in scenarios/ or a file), which is simulated first. --twin adds a second run beside the
 first: without DIR the scenario's free twin (the same scenario with mode=free, also simulated),
 with DIR that output folder. --html writes one self-contained page that opens from disk without
-a server or network; --serve starts a live viewer and prints its address (Ctrl-C stops it); it
-listens on this machine only (127.0.0.1) unless --host names another address.
+a server or network; --serve starts a live viewer and prints its address; it listens on this
+machine only (127.0.0.1) unless --host names another address. Ctrl-C stops it (exit status
+130; SIGTERM 143, SIGHUP 129), and its server never outlives this command, even if it is
+killed.
 """
 
 
@@ -77,7 +80,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {path} ({path.stat().st_size / 1e6:.2f} MB, "
               f"{' | '.join(r.label for r in runs)})")
     if args.serve:
-        _serve_until_interrupted(runs, args.fps, host)
+        return _serve_until_interrupted(runs, args.fps, host)
     return 0
 
 
@@ -153,17 +156,36 @@ def _simulated(spec: str, overrides: list[str], engine: str | None = None) -> Re
         return ReplayRun.from_output_dir(tmp)
 
 
-def _serve_until_interrupted(runs: Sequence[ReplayRun], fps: float, host: str) -> None:
-    """Serve the runs live on ``host`` until Ctrl-C (or SIGTERM), then stop the server."""
+class _Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP while serving (Ctrl-C raises a plain KeyboardInterrupt)."""
+
+    def __init__(self, signum: int) -> None:
+        super().__init__(signum)
+        self.signum = signum
+
+
+#: the signals that stop the live viewer besides Ctrl-C; it then exits with 128 + the signal
+_STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+def _serve_until_interrupted(runs: Sequence[ReplayRun], fps: float, host: str) -> int:
+    """Serve the runs live on ``host`` until Ctrl-C, SIGTERM or SIGHUP, then stop the server.
+
+    Returns:
+        The exit status, 128 + the signal: 130 (Ctrl-C), 143 (SIGTERM), 129 (SIGHUP). However
+        this process ends (kill -9 included), the server ends with it
+        (:func:`bracing.replay.start_server`).
+    """
     from bracing import replay
     from bracing.replay.live import share_warning
 
-    def interrupt(signum: int, frame: Any) -> None:
-        raise KeyboardInterrupt
+    def stop(signum: int, frame: Any) -> None:
+        raise _Stopped(signum)
 
-    previous = signal.signal(signal.SIGTERM, interrupt)
-    vis = replay.start_server(host)
+    previous = {s: signal.signal(s, stop) for s in _STOP_SIGNALS}
+    vis = None
     try:
+        vis = replay.start_server(host)
         replay.serve(runs, fps, vis=vis)
         warning = share_warning(host, vis.url())
         if warning:
@@ -171,8 +193,13 @@ def _serve_until_interrupted(runs: Sequence[ReplayRun], fps: float, host: str) -
         print(f"meshcat: {vis.url()}  (Ctrl-C to stop)", flush=True)
         while True:
             time.sleep(3600)
-    except KeyboardInterrupt:
-        print("meshcat: stopped", flush=True)
+    except KeyboardInterrupt as exc:
+        signum = exc.signum if isinstance(exc, _Stopped) else signal.SIGINT
+        with contextlib.suppress(OSError):  # after SIGHUP the terminal may be gone
+            print("meshcat: stopped", flush=True)
+        return 128 + int(signum)
     finally:
-        replay.stop_server(vis)
-        signal.signal(signal.SIGTERM, previous)
+        if vis is not None:
+            replay.stop_server(vis)
+        for s, handler in previous.items():
+            signal.signal(s, handler)

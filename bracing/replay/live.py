@@ -2,7 +2,9 @@
 served to and stopped.
 
 The server's web side listens on one address, 127.0.0.1 unless ``host`` says otherwise, and its
-ZeroMQ side (the scene commands) on 127.0.0.1 always.
+ZeroMQ side (the scene commands) on 127.0.0.1 always. The server never outlives this process:
+it exits when its stdin, a pipe this process holds, ends (a kill -9 of this process included),
+and, when started from the main thread, the kernel sends it SIGTERM when this process dies.
 """
 
 from __future__ import annotations
@@ -75,11 +77,17 @@ def start_server(host: str = LOOPBACK) -> meshcat.Visualizer:
             address of this machine, or 0.0.0.0 / :: for every interface (shares the viewer).
 
     The server's console output is drained in threads so it never blocks; stop it with
-    :func:`stop_server` (it is also killed when this Python process exits).
+    :func:`stop_server` (it also ends when this Python process ends, however it ends).
     """
     check_host(host)
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-u", "-m", "bracing.replay.server", "--host", host],
+    argv = [sys.executable, "-u", "-m", "bracing.replay.server", "--host", host,
+            "--parent", str(os.getpid())]
+    if threading.current_thread() is threading.main_thread():
+        # the kernel's signal follows the thread that started the child: only the main thread
+        # lives as long as this process
+        argv.append("--death-signal")
+    proc = subprocess.Popen(argv, stdin=subprocess.PIPE,  # its end stops the server
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env,
                             bufsize=0,  # unbuffered pipes: select() sees every line
                             start_new_session=True)  # Ctrl-C in a notebook spares the server
@@ -106,6 +114,9 @@ def stop_server(vis: meshcat.Visualizer, timeout_s: float = 5.0) -> None:
     """Stop the server process that ``vis`` started (no-op for other visualizers)."""
     proc = getattr(vis.window, "server_proc", None)
     if proc is not None and proc.poll() is None:
+        if proc.stdin is not None:
+            with contextlib.suppress(OSError):
+                proc.stdin.close()
         proc.terminate()
         try:
             proc.wait(timeout=timeout_s)
