@@ -17,12 +17,15 @@ Scene graph (meshcat paths, world z up, metres), one root per run, the roots sid
                                     is ``arrow_m_per_n`` · f_n,j(t) (drawn when the run has f_n)
         label                       the run's label over a plate in the run's colour
 
-The static HTML holds meshcat's viewer script, every mesh file once (gzip, base64: a run and its
-twin, or both fingers of a gripper, share one copy) and every scene command (msgpack, base64); it
-inflates the meshes and applies the commands in order when the page loads: no server, no
-network, and meshcat's "Open Controls → Animations" panel gives play / pause / reset and a time
-slider. The live viewer (:func:`serve`) runs its own server process, which listens on 127.0.0.1
-unless ``host`` names another address.
+A page carries only what it draws: every mesh file of the URDF visuals is read into vertices
+and faces (:mod:`bracing.replay.meshes`; texture images only from the mesh's own folder), never
+passed on as a file, and what a page may embed is capped. The static HTML holds meshcat's viewer
+script, every mesh once (gzip, base64: a run and its twin, or both fingers of a gripper, share
+one copy) and every scene command (msgpack, base64); it inflates the meshes and applies the
+commands in order when the page loads: no server, no network, and meshcat's "Open Controls →
+Animations" panel gives play / pause / reset and a time slider. The live viewer (:func:`serve`)
+runs its own server process, which listens on 127.0.0.1 unless ``host`` names another address
+and ends with this process.
 
 The arm is loaded once per run by :func:`load_robot`, with the run's locked joints removed as
 the simulation removed them; the kinematics and the drawing both use that model.

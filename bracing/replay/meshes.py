@@ -315,9 +315,10 @@ class _Image(mg.Image):
                                           f"{base64.b64encode(self.texture.data).decode('ascii')}"}
 
 
-def collada_material(material: MeshMaterial) -> mg.Material:
+def collada_material(material: MeshMaterial, *, textured: bool = True) -> mg.Material:
     """A COLLADA material as three.js' ColladaLoader builds it (FrontSide unless
-    double-sided; shininess left at three.js' default unless given)."""
+    double-sided; shininess left at three.js' default unless given); its texture only if
+    ``textured`` (the mesh has texture coordinates)."""
     kind = {"phong": mg.MeshPhongMaterial, "lambert": mg.MeshLambertMaterial}.get(
         material.kind, mg.MeshBasicMaterial)
     extra: dict[str, Any] = {}
@@ -328,7 +329,7 @@ def collada_material(material: MeshMaterial) -> mg.Material:
     if material.shininess is not None:
         extra["shininess"] = material.shininess
     texture = None
-    if material.texture is not None:
+    if material.texture is not None and textured:
         texture = mg.ImageTexture(_Image(material.texture), wrap=[1000, 1000])  # repeat
     return kind(color=_hex(material.color), opacity=material.opacity,
                 transparent=material.opacity < 1.0, side=2 if material.double_sided else 0,
@@ -371,6 +372,6 @@ def mesh_object(mesh: SafeMesh, visual_material: mg.Material, *,
             materials.append(visual_material)
         else:
             if id(m) not in made:
-                made[id(m)] = collada_material(m)
+                made[id(m)] = collada_material(m, textured=mesh.uvs is not None)
             materials.append(made[id(m)])
     return MeshObject(mesh, materials)
