@@ -415,3 +415,42 @@ def test_every_ur5_mesh_is_drawn_whole(browser, tmp_path: Path) -> None:
         for color in mesh["colors"]:
             rgb = np.array([color >> 16, (color >> 8) & 255, color & 255])
             assert np.abs(declared - rgb).max(axis=1).min() <= 1.0, (geom.name, hex(color))
+
+
+def test_textured_mesh_shows_its_image_and_a_dropped_one_none(browser, tmp_path: Path) -> None:
+    """A COLLADA cube textured by a PNG in its folder is drawn with that image (loaded, 4 x 4
+    pixels, from the page itself); a cube whose texture lies outside its folder is drawn
+    without one."""
+    from test_replay_safety import arm_with_meshes, collada, png
+
+    meshes = tmp_path / "robot" / "meshes"
+    meshes.mkdir(parents=True)
+    (meshes / "red.png").write_bytes(png((255, 0, 0)))
+    (tmp_path / "robot" / "green.png").write_bytes(png((0, 255, 0)))
+    (meshes / "in.dae").write_text(collada(["red.png"]))
+    (meshes / "out.dae").write_text(collada(["../green.png"]))
+    urdf = arm_with_meshes(tmp_path / "robot", {"link1": "meshes/in.dae",
+                                                "link2": "meshes/out.dae"})
+    t = np.array([0.0, 1.0])
+    run = ReplayRun(label="textured", robot=str(urdf), payload_kg=0.0, t=t,
+                    q=np.tile([0.4, -0.9, 1.1, 0.6], (2, 1)), fn=np.zeros((2, 0)),
+                    brace_frames=(), surfaces=(), hand_frame="hand",
+                    target_center=[0.0, 0.5, 1.0], target_radius_m=0.1)
+    html = write_html([run], tmp_path / "textured.html", 2.0)
+    page, errors, requests = open_page(browser, html.resolve().as_uri(), block_network=True)
+    try:
+        page.wait_for_function("""() => { const v = viewer.scene_tree.children.meshcat.children
+            .textured.children.arm.children.visuals.children;
+            const m = v.link1_0.children['<object>'].object.material;
+            return m.map && m.map.image && m.map.image.complete; }""", timeout=30_000)
+        got = page.evaluate("""() => { const v = viewer.scene_tree.children.meshcat.children
+            .textured.children.arm.children.visuals.children;
+            const mat = (g) => v[g].children['<object>'].object.material;
+            return {inside: [mat('link1_0').map.image.width, mat('link1_0').map.image.height,
+                             mat('link1_0').map.image.src.slice(0, 22)],
+                    outside: mat('link2_0').map};}""")
+        assert not errors, errors
+        assert not requests, requests
+    finally:
+        page.close()
+    assert got == {"inside": [4, 4, "data:image/png;base64,"], "outside": None}
