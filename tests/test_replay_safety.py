@@ -449,3 +449,33 @@ def test_collada_node_transforms_are_applied_as_assimp_applies_them(tmp_path: Pa
     got = np.unique(np.round(mesh.positions.astype(float), 6), axis=0)
     np.testing.assert_allclose(got, np.unique(np.round(want, 6), axis=0), atol=1e-7)
     np.testing.assert_allclose(mesh.positions.min(axis=0), [1.0, -2.0, 0.5], atol=1e-7)
+
+
+def test_mesh_paths_resolve_as_pinocchio_resolves_them(tmp_path: Path) -> None:
+    """The size check looks at the file Pinocchio will read: the resolved path of each form a
+    URDF uses (relative, sub-folder, ``../``, ``package://``, ``file://``, absolute) and of the
+    UR5's and xArm7's visuals is the mesh path Pinocchio's own loader finds."""
+    import pinocchio as pin
+
+    from bracing.replay.meshes import visual_mesh_refs
+    from bracing.robots import resolve_robot
+
+    robot = tmp_path / "robot"
+    (robot / "sub").mkdir(parents=True)
+    (tmp_path / "other").mkdir()
+    for path in (robot / "a.dae", robot / "sub" / "b.dae", tmp_path / "other" / "c.dae"):
+        path.write_text(collada())
+    forms = {"link1": "a.dae", "link2": "sub/b.dae", "link3": "../other/c.dae",
+             "link4": "package://sub/b.dae", "payload": f"file://{robot / 'a.dae'}",
+             "base_link": str(tmp_path / "other" / "c.dae")}
+    urdf = arm_with_meshes(robot, forms)
+    cases = [(urdf, (robot,))] + [(resolve_robot(a).urdf_path, resolve_robot(a).package_dirs)
+                                  for a in ("ur5", "xarm7")]
+    for path, dirs in cases:
+        model = pin.buildModelFromUrdf(str(path))
+        visual = pin.buildGeomFromUrdf(model, str(path), pin.GeometryType.VISUAL,
+                                       package_dirs=[str(d) for d in dirs])
+        theirs = {g.name: os.path.realpath(g.meshPath) for g in visual.geometryObjects
+                  if os.path.isfile(g.meshPath)}
+        ours = {r.geometry: os.path.realpath(r.path) for r in visual_mesh_refs(path, dirs)}
+        assert ours == theirs, path

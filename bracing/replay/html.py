@@ -40,11 +40,11 @@ _MESH_FILE_TYPES = ("_meshfile", "_meshfile_object", "_meshfile_geometry")
 MESH_REF = "bracing_mesh"
 #: key of an array's byte range [offset, length] in its mesh (replaces its ``array``)
 BYTES_REF = "bracing_bytes"
-_GZIP_LEVEL = 5  # measured on the Panda's 10.5 MB of meshes: 3.8 MB in 0.8 s (level 9: 5 s)
+_GZIP_LEVEL = 5  # the Panda's 6.8 MB of mesh arrays: 2.62 MB in 0.4 s (level 1: 2.66 MB; 9: same)
 
 
 _COMPRESSED: OrderedDict[bytes, str] = OrderedDict()  # sha256 of a mesh -> gzip base64
-_COMPRESSED_MAX = 64  # files kept (a Panda has 10, a UR5 7)
+_COMPRESSED_MAX = 64  # meshes kept (a Panda has 10, a UR5 7)
 
 
 def _gzip_b64(content: bytes) -> str:
@@ -94,7 +94,7 @@ class _SceneRecorder:
         self.tree = SceneTree()
         self.animation: bytes | None = None
         self.meshes = _MeshStore()
-        self.inline_meshes = inline_meshes  # meshcat's own layout: every command its file
+        self.inline_meshes = inline_meshes  # meshcat's own layout: every command its arrays
 
     def _refer_to_meshes(self, data: dict[str, Any]) -> None:
         """Move each mesh's arrays into the page's mesh store: the geometry keeps its arrays'

@@ -127,7 +127,7 @@ def visual_mesh_refs(urdf_path: Path, package_dirs: Sequence[Path]) -> list[Mesh
     except MeshFormatError as exc:
         raise ReplayError(f"robot: URDF {urdf_path}: {exc}") from None
     refs = []
-    for link in root.iter("link"):
+    for link in root.findall("link"):
         name = link.get("name", "")
         for k, visual in enumerate(link.findall("visual")):
             mesh = visual.find("geometry/mesh")
