@@ -34,7 +34,7 @@ from bracing.sweep import (
     run_sweep,
     sweep_provenance,
 )
-from bracing.sweep.executors import DASK_CONNECT_TIMEOUT_S
+from bracing.sweep.executors import DASK_CONNECT_TIMEOUT_S, MAX_CONNECT_TIMEOUT_S
 
 DEFAULT_SCENARIO = "fig16_base"
 ENGINES = ("native", "python")
@@ -112,7 +112,8 @@ def register(subparsers: Any) -> None:
         "--connect-timeout",
         metavar="SECONDS",
         default=None,
-        help=f"how long to wait for the Dask scheduler (default {DASK_CONNECT_TIMEOUT_S:g} s)",
+        help=f"how long to wait for the Dask scheduler, at most {MAX_CONNECT_TIMEOUT_S:g} s "
+        f"(default {DASK_CONNECT_TIMEOUT_S:g} s)",
     )
     p.add_argument(
         "--scenario",
@@ -152,8 +153,9 @@ def _timeout(text: str | None) -> float:
         seconds = float(text)
     except ValueError:
         seconds = math.nan
-    if not 0 < seconds < math.inf:
-        raise InvalidParameter(f"--connect-timeout: expected a number of seconds > 0, got {text!r}")
+    if not 0 < seconds <= MAX_CONNECT_TIMEOUT_S:
+        raise InvalidParameter(f"--connect-timeout: expected a number of seconds > 0 and <= "
+                               f"{MAX_CONNECT_TIMEOUT_S:g}, got {text!r}")
     return seconds
 
 

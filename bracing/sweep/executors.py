@@ -35,6 +35,9 @@ from bracing.sweep.store import _one_line
 
 #: How long :func:`run_dask` waits for the scheduler to answer [s].
 DASK_CONNECT_TIMEOUT_S = 5.0
+#: The longest wait for a scheduler that may be asked for [s] (ten minutes: a scheduler that
+#: needs longer to answer is not going to run a sweep).
+MAX_CONNECT_TIMEOUT_S = 600.0
 
 _WATCHDOG_PERIOD_S = 0.5
 
@@ -156,18 +159,70 @@ def connect_dask(address: str, connect_timeout_s: float = DASK_CONNECT_TIMEOUT_S
     """A ``distributed.Client`` of the scheduler at ``address``, connected within
     ``connect_timeout_s`` seconds.
 
-    Raises:
-        SweepError: the scheduler did not answer in time (one line naming the address).
-    """
-    from distributed import Client
+    Dask's own ``timeout`` bounds the TCP connection but not the handshake that follows it: a
+    port that accepts and never answers (a web server, any other service) would hold
+    ``Client()`` forever. So a handshake is made first, with its own deadline, in a thread of
+    its own that is abandoned if it does not return; only a peer that answered it as a Dask
+    server is handed to ``Client``.
 
-    try:
-        return Client(address, set_as_default=False, timeout=connect_timeout_s)
-    except (OSError, TimeoutError):
+    Raises:
+        SweepError: the scheduler did not answer in time, or what answers is no Dask
+            scheduler (one line naming the address).
+    """
+    import asyncio
+    import time
+
+    from distributed import Client
+    from distributed.comm import connect
+    from distributed.comm.addressing import parse_host_port
+
+    deadline = time.monotonic() + connect_timeout_s
+    failed = (
+        f"cannot connect to the Dask scheduler at {address} within {connect_timeout_s:g} s; "
+        f"check the address and that the scheduler is running"
+    )
+    outcome: list[BaseException | None] = []
+    accepted: list[bool] = []   # the port took a plain TCP connection
+
+    async def handshake() -> None:
+        async def both() -> None:
+            host, port = parse_host_port(address.removeprefix("tcp://"))
+            _, writer = await asyncio.open_connection(host, port)
+            accepted.append(True)
+            writer.close()
+            comm = await connect(address, timeout=connect_timeout_s)
+            await comm.close()
+
+        await asyncio.wait_for(both(), connect_timeout_s)
+
+    def probe() -> None:
+        try:
+            asyncio.run(handshake())
+            outcome.append(None)
+        except BaseException as exc:  # reported to the caller's thread below
+            outcome.append(exc)
+
+    thread = threading.Thread(target=probe, name="bracing-dask-probe", daemon=True)
+    thread.start()
+    thread.join(connect_timeout_s + 1.0)   # the probe's own deadline ends it before this one
+    exc = outcome[0] if outcome else TimeoutError()
+    if accepted and isinstance(exc, (OSError, TimeoutError)):
         raise SweepError(
-            f"cannot connect to the Dask scheduler at {address} within {connect_timeout_s:g} s; "
-            f"check the address and that the scheduler is running"
+            f"the server at {address} accepted the connection but gave no Dask handshake "
+            f"within {connect_timeout_s:g} s; is it a Dask scheduler? check the address"
         ) from None
+    if isinstance(exc, (OSError, TimeoutError)):
+        raise SweepError(failed) from None
+    if exc is not None:   # it answered, but not as Dask does (garbage, a huge frame size, ...)
+        raise SweepError(
+            f"the server at {address} answered, but not as a Dask scheduler "
+            f"({_one_line(f'{type(exc).__name__}: {exc}')}); check the address"
+        ) from None
+    try:
+        return Client(address, set_as_default=False,
+                      timeout=max(deadline - time.monotonic(), 0.5))
+    except (OSError, TimeoutError):
+        raise SweepError(failed) from None
 
 
 def run_dask(

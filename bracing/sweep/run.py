@@ -18,6 +18,7 @@ from bracing.errors import InvalidParameter
 from bracing.sweep.errors import SweepError, SweepInterrupted
 from bracing.sweep.executors import (
     DASK_CONNECT_TIMEOUT_S,
+    MAX_CONNECT_TIMEOUT_S,
     ExecutorFailure,
     Outcome,
     _terminate_workers,
@@ -117,10 +118,11 @@ def run_sweep(
     if (
         isinstance(connect_timeout_s, bool)
         or not isinstance(connect_timeout_s, int | float)
-        or not 0 < connect_timeout_s < float("inf")
+        or not 0 < connect_timeout_s <= MAX_CONNECT_TIMEOUT_S
     ):
         raise InvalidParameter(
-            f"`connect_timeout_s` must be a number of seconds > 0, got {connect_timeout_s!r}"
+            f"`connect_timeout_s` must be a number of seconds > 0 and <= "
+            f"{MAX_CONNECT_TIMEOUT_S:g}, got {connect_timeout_s!r}"
         )
     if provenance is not None and not isinstance(provenance, Provenance):
         provenance = Provenance(provenance)
