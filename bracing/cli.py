@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
-from bracing.errors import BracingError
+from bracing.errors import BracingError, printable
 
 #: subcommand name -> module implementing it (the order of the help's list)
 COMMANDS = {
@@ -96,7 +96,7 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2, no usage dump
-        sys.stderr.write(f"bracing: error: {message}\n")
+        sys.stderr.write(f"bracing: error: {_one_line(message)}\n")
         raise SystemExit(ExitStatus.USER_ERROR)
 
 
@@ -186,9 +186,11 @@ def check_out_dir(text: str, marker: str, flag: str = "--out") -> Path:
 
 
 def _one_line(message: str) -> str:
-    """A message as one line (a message that quotes a file or a library may hold newlines)."""
+    """A message as one line (a message that quotes a file or a library may hold newlines),
+    with the characters a terminal would act on escaped (a scenario or file name may hold ESC
+    sequences: they are shown, never run)."""
     lines = [line.strip() for line in message.splitlines() if line.strip()]
-    return " ".join(lines) or "(no message)"
+    return printable(" ".join(lines)) or "(no message)"
 
 
 if __name__ == "__main__":

@@ -2,6 +2,31 @@
 
 from __future__ import annotations
 
+import unicodedata
+
+#: Unicode categories a terminal may act on instead of showing: controls (C0, DEL, C1: ESC
+#: sequences, BEL, backspace, carriage return), format characters (bidirectional overrides,
+#: zero-width marks) and the line and paragraph separators
+_UNPRINTABLE = frozenset({"Cc", "Cf", "Zl", "Zp"})
+
+
+def printable(text: str) -> str:
+    """``text`` with every character a terminal could act on (an ESC sequence in a scenario
+    name, a carriage return, a bidirectional override) written as its escape, as ``repr`` does:
+    ``\\x1b``, ``\\r``, ``\\u202e``. Everything else, non-ASCII letters included, is kept."""
+    if text.isprintable():
+        return text
+    out = []
+    for ch in text:
+        if unicodedata.category(ch) in _UNPRINTABLE:
+            code = ord(ch)
+            out.append({"\n": "\\n", "\r": "\\r", "\t": "\\t"}.get(ch) or (
+                f"\\x{code:02x}" if code < 0x100 else
+                f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}"))
+        else:
+            out.append(ch)
+    return "".join(out)
+
 
 class BracingError(Exception):
     """Base of every error `bracing` raises on purpose (the CLI prints it without traceback)."""
@@ -28,6 +53,11 @@ class ScenarioError(BracingError, ValueError):
 
 class UnreachableError(BracingError, ValueError):
     """No joint configuration places the hand and the brace points where the scenario asks."""
+
+
+class IKBudgetExceeded(UnreachableError):
+    """The inverse kinematics used up its work bound without finding the initial pose (an arm
+    with many joints); the message says what was tried and how to give ``initial_q_rad``."""
 
 
 class SingularBrace(BracingError, ValueError):

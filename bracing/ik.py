@@ -13,6 +13,12 @@ The unknowns are the joint angles theta (one per degree of freedom; a continuous
 not its cos/sin coordinates). Each attempt is a bounded damped least-squares solve (projected
 Levenberg-Marquardt: every iterate is clipped into the joint limits), started from the seed and
 then from deterministic random configurations within the limits.
+
+The work of one solve is bounded (:data:`IK_WORK_BUDGET`): every Levenberg-Marquardt iteration
+(a Jacobian, a factorisation, its step trials) costs n^2 units on an n-joint arm, so an arm of up
+to 7 joints never meets the bound (64 starts, then the search for the failing target, take at
+most 25 600 iterations with 4 targets) while a long chain gives up within seconds, in one line
+that says what was tried and how to give ``initial_q_rad`` instead.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from bracing.errors import UnreachableError
+from bracing.errors import IKBudgetExceeded, UnreachableError
 from bracing.model import LWA, RobotModel
 
 
@@ -50,6 +56,40 @@ class IKTarget:
         return self.shown if self.shown is not None else np.round(self.position, 4).tolist()
 
 
+#: the work one initial-pose solve may do, in n^2-weighted Levenberg-Marquardt iterations
+#: (n joints): the whole search of an arm of up to 7 joints and 4 targets (at most
+#: (64 + 16 * 4) * 200 = 25 600 iterations, 1.25e6 units); 366 iterations on a 64-joint chain
+#: (0.2-0.5 s), 37 on a 200-joint one (a few seconds)
+IK_WORK_BUDGET = 1_500_000
+
+
+class _OutOfBudget(Exception):
+    """Raised inside the search when :class:`WorkBudget` is used up."""
+
+
+class WorkBudget:
+    """The work bound of one initial-pose solve (see :data:`IK_WORK_BUDGET`).
+
+    Args:
+        n: joints of the arm [-]; an iteration costs n^2 units.
+        units: the budget [n^2-weighted iterations].
+    """
+
+    def __init__(self, n: int, units: float = IK_WORK_BUDGET) -> None:
+        if n < 1 or not units > 0:
+            raise ValueError(f"WorkBudget: need n >= 1 and units > 0, got {n}, {units}")
+        self.cost = float(n) ** 2
+        self.units = float(units)
+        self.iterations = 0   #: Levenberg-Marquardt iterations done
+        self.starts = 0       #: starting configurations tried
+
+    def iterate(self) -> None:
+        """Account for one iteration; raises :class:`_OutOfBudget` past the bound."""
+        if (self.iterations + 1) * self.cost > self.units:
+            raise _OutOfBudget
+        self.iterations += 1
+
+
 def _chain_joints(model: pin.Model, fid: int) -> list[int]:
     """Joint ids from the root to the frame's parent joint."""
     j = model.frames[fid].parentJoint
@@ -65,9 +105,12 @@ def _cross2(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _solve_from(robot: RobotModel, targets: Sequence[IKTarget], basis: np.ndarray,
-                theta0: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, float]:
+                theta0: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                budget: WorkBudget | None = None) -> tuple[np.ndarray, float]:
     """One bounded least-squares solve from theta0; (theta, largest position error [m])."""
-    model, data = robot.model, robot.model.createData()
+    model, data = robot.model, robot.data   # a Data costs O(n^3) to make (1.2 s at n = 200)
+    if budget is not None:
+        budget.starts += 1
 
     def residual(theta: np.ndarray) -> np.ndarray:
         pin.framesForwardKinematics(model, data, robot.q_of(theta))
@@ -80,11 +123,12 @@ def _solve_from(robot: RobotModel, targets: Sequence[IKTarget], basis: np.ndarra
         return np.vstack([basis @ pin.getFrameJacobian(model, data, t.fid, LWA)[:3]
                           for t in targets])
 
-    return _levenberg_marquardt(residual, jac, theta0, lo, hi)
+    return _levenberg_marquardt(residual, jac, theta0, lo, hi, budget=budget)
 
 
 def _levenberg_marquardt(residual: Any, jac: Any, x0: np.ndarray, lo: np.ndarray,
-                         hi: np.ndarray, max_iter: int = 200) -> tuple[np.ndarray, float]:
+                         hi: np.ndarray, max_iter: int = 200,
+                         budget: WorkBudget | None = None) -> tuple[np.ndarray, float]:
     """Projected Levenberg-Marquardt with Marquardt's scaling: min |residual(x)|^2 with every
     iterate clipped into [lo, hi]. Returns (x, the largest |residual| component [m])."""
     x = np.clip(x0, lo, hi)
@@ -94,6 +138,8 @@ def _levenberg_marquardt(residual: Any, jac: Any, x0: np.ndarray, lo: np.ndarray
     for _ in range(max_iter):
         if cost < 1e-30 or float(np.abs(r).max()) < 1e-13:   # far below any tolerance [m]
             break
+        if budget is not None:
+            budget.iterate()
         J = jac(x)
         H, g = J.T @ J, J.T @ r
         scale = np.diag(H) + 1e-12
@@ -118,7 +164,7 @@ def _levenberg_marquardt(residual: Any, jac: Any, x0: np.ndarray, lo: np.ndarray
 def chain_reach(robot: RobotModel, fid_from: int | None, fid_to: int) -> float:
     """Largest distance [m] the links between two frames of a serial chain can span: the summed
     distances between the joint origins in between (``fid_from`` None: from the first joint)."""
-    model, data = robot.model, robot.model.createData()
+    model, data = robot.model, robot.data   # a Data costs O(n^3) to make (1.2 s at n = 200)
     pin.framesForwardKinematics(model, data, pin.neutral(model))
     if fid_from is None:
         start, first = data.oMi[1].translation.copy(), 1
@@ -137,7 +183,7 @@ def _reach_check(robot: RobotModel, targets: Sequence[IKTarget]) -> None:
     for t in sorted(targets, key=lambda t: len(_chain_joints(model, t.fid))):
         reach = chain_reach(robot, prev_fid, t.fid)
         if prev_pos is None:
-            data = model.createData()
+            data = robot.data
             pin.forwardKinematics(model, data, pin.neutral(model))
             prev_pos = data.oMi[1].translation.copy()
         dist = float(np.linalg.norm(t.position - prev_pos))
@@ -160,7 +206,7 @@ def _branch(robot: RobotModel, targets: Sequence[IKTarget], theta: np.ndarray, s
     does, on the other branch. Each joint turns by s (D_after - D_before), D = 2 (psi - phi) the
     turn of a link of a reflected segment (phi its direction, psi the chord's; 0 for the
     others), s the sign of the joint axis along the plane normal."""
-    model, data = robot.model, robot.model.createData()
+    model, data = robot.model, robot.data   # a Data costs O(n^3) to make (1.2 s at n = 200)
     q = robot.q_of(theta)
     pin.framesForwardKinematics(model, data, q)
     jac = pin.computeJointJacobians(model, data, q)
@@ -211,7 +257,7 @@ RANDOM_SOLUTIONS = 3
 
 def _search(robot: RobotModel, targets: Sequence[IKTarget], plane_basis: np.ndarray | None,
             branch: str, q_seed: np.ndarray, lo: np.ndarray, hi: np.ndarray, tries: int,
-            tol: float) -> tuple[np.ndarray | None, float]:
+            tol: float, budget: WorkBudget | None = None) -> tuple[np.ndarray | None, float]:
     """(best pose or None, smallest position error [m] met) over deterministic restarts.
 
     Planar arms: the first pose on the asked branch, from the seed, then random restarts.
@@ -236,7 +282,7 @@ def _search(robot: RobotModel, targets: Sequence[IKTarget], plane_basis: np.ndar
             q0 = np.clip(q_seed + rng.normal(scale=0.3, size=len(q_seed)), sample_lo, sample_hi)
         else:
             q0 = rng.uniform(sample_lo, sample_hi)
-        q, err = _solve_from(robot, targets, basis, q0, lo, hi)
+        q, err = _solve_from(robot, targets, basis, q0, lo, hi, budget)
         least_err = min(least_err, err)
         if err <= tol:
             if plane_basis is not None:
@@ -276,6 +322,7 @@ def solve_initial_pose(
     seed: np.ndarray | None = None,
     tries: int = 64,
     tol: float = 1e-9,
+    budget: float = IK_WORK_BUDGET,
 ) -> np.ndarray:
     """Joint angles theta [rad or m] placing every target, within the joint limits.
 
@@ -288,25 +335,47 @@ def solve_initial_pose(
             into the limits, when None).
         tries: number of deterministic random restarts.
         tol: accepted position error [m].
+        budget: the work bound [n^2-weighted iterations] (see :data:`IK_WORK_BUDGET`).
 
     Raises:
         UnreachableError: naming the first target (from the base outwards) that cannot be
             placed together with the ones before it.
+        IKBudgetExceeded: the work bound was used up first (what was tried, and how to give
+            ``initial_q_rad`` instead).
     """
-    model = robot.model
     _reach_check(robot, targets)
+    work = WorkBudget(robot.n, budget)
+    try:
+        return _solve(robot, targets, plane_basis, branch, seed, tries, tol, work)
+    except _OutOfBudget:
+        names = ", ".join(t.name for t in targets)
+        side = f" on the '{branch}' branch" if plane_basis is not None else ""
+        raise IKBudgetExceeded(
+            f"{names}: no pose{side} found on this {robot.n}-joint arm within the inverse "
+            f"kinematics' work bound ({work.iterations} iterations from {work.starts} starting "
+            f"pose{'' if work.starts == 1 else 's'}, the seed then random ones within the joint "
+            f"limits; the bound is "
+            f"{work.units:.3g} / n^2 iterations); give the initial pose as initial_q_rad, "
+            f"{robot.n} angles [rad]") from None
+
+
+def _solve(robot: RobotModel, targets: Sequence[IKTarget], plane_basis: np.ndarray | None,
+           branch: str, seed: np.ndarray | None, tries: int, tol: float,
+           budget: WorkBudget) -> np.ndarray:
+    """:func:`solve_initial_pose` after the reach check, within ``budget``."""
+    model = robot.model
     lo, hi = robot.position_limits()
     lo, hi = np.minimum(lo, hi - 1e-9), np.maximum(hi, lo + 1e-9)
     q_seed = np.clip(np.zeros(robot.n) if seed is None else np.asarray(seed, dtype=float),
                      lo, hi)
-    q, err = _search(robot, targets, plane_basis, branch, q_seed, lo, hi, tries, tol)
+    q, err = _search(robot, targets, plane_basis, branch, q_seed, lo, hi, tries, tol, budget)
     if q is not None:
         return _wrapped(robot, q, lo, hi)
     # which target breaks it: add them from the base outwards
     ordered = sorted(targets, key=lambda t: len(_chain_joints(model, t.fid)))
     for m in range(1, len(ordered) + 1):
         q_m, err_m = _search(robot, ordered[:m], plane_basis, branch, q_seed, lo, hi,
-                             max(8, tries // 4), tol)
+                             max(8, tries // 4), tol, budget)
         if q_m is not None:
             continue
         t = ordered[m - 1]

@@ -213,6 +213,20 @@ def _joint_kinds(model: pin.Model, robot_name: str) -> tuple[str, ...]:
     return tuple(kinds)
 
 
+def _check_axes(model: pin.Model, data: pin.Data, robot_name: str) -> None:
+    """Refuse a joint whose axis is zero (``<axis xyz="0 0 0"/>``): it turns or slides nothing,
+    its column of every Jacobian is zero, and no plane of motion or task is defined by it."""
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        col = pin.getJointJacobian(model, data, j, LWA)[:, jm.idx_v]
+        if not np.linalg.norm(col) > 1e-12:
+            raise InvalidURDF(
+                f"robot: joint '{model.names[j]}' of '{robot_name}' has a zero axis (its <axis "
+                "xyz> has no length), so it moves nothing; give it a direction, or lock it with "
+                "locked_joints")
+
+
 class RobotModel:
     """A URDF arm with a hand frame, brace points and a payload point mass.
 
@@ -313,6 +327,7 @@ class RobotModel:
             raise InvalidFrame("braces: the same brace point is listed twice")
         self._setup_payload(payload_frame)
         self.data = self.model.createData()
+        _check_axes(self.model, self.data, src.name)
 
     # ----------------------------------------------------------------------------------- frames
     @property

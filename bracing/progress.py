@@ -6,12 +6,14 @@ import sys
 import time
 from typing import TextIO
 
+from bracing.errors import printable
+
 
 class ProgressLine:
     """Progress of one run over ``total`` units (simulated seconds), redrawn at most 10×/s."""
 
     def __init__(self, label: str, total: float, stream: TextIO | None = None) -> None:
-        self.label, self.total = label, float(total)
+        self.label, self.total = printable(label), float(total)
         self.stream = stream or sys.stderr
         self.t0 = time.perf_counter()
         self._last = 0.0

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import reprlib
 import tomllib
 import types
 import typing
@@ -28,6 +29,21 @@ Vec = tuple[float, ...]
 
 #: the most output samples one run may record (memory: ~200 bytes per sample and joint)
 MAX_SAMPLES = 1_000_000
+#: the deepest nesting of lists and tables a scenario may hold (its deepest field,
+#: ``braces[k].online_targets``, is 4 levels down); deeper values are refused before anything
+#: recursive (a parser, repr) meets them
+MAX_NESTING = 16
+
+
+def check_axes(axes: Sequence[int], field: str) -> None:
+    """World axes of a task (``hand.axes``, ``braces.N.axes``): indices 0 (x), 1 (y), 2 (z),
+    each at most once. A list such as [1, 1, 1] reads like a mask of x, y, z but would select y
+    alone (and used to weigh it thrice): it is refused, not guessed."""
+    if any(isinstance(a, bool) or a not in (0, 1, 2) for a in axes) or len(set(axes)) < len(
+            axes):
+        raise ScenarioError(
+            f"{field}: world axes as indices 0 (x), 1 (y), 2 (z), each at most once (not a "
+            f"mask: [1, 2] is y and z), or [] for the default; got {list(axes)}")
 
 
 @dataclass(frozen=True)
@@ -73,6 +89,9 @@ class Brace:
     placement: Literal["fixed", "online"] = "fixed"
     map: str = ""
     online_targets: tuple[tuple[float, ...], ...] = ()
+
+    def __post_init__(self) -> None:
+        check_axes(self.axes, "axes")
 
 
 @dataclass(frozen=True)
@@ -139,6 +158,9 @@ class Hand:
     kd: float = 100.0
     axes: tuple[int, ...] = ()
     point_m: Vec = (0.0, 0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        check_axes(self.axes, "hand.axes")
 
 
 @dataclass(frozen=True)
@@ -370,6 +392,17 @@ def _type_name(tp: Any) -> str:
     return str(tp)
 
 
+_SHOWN = reprlib.Repr()
+_SHOWN.maxlist = _SHOWN.maxtuple = 12
+_SHOWN.maxdict = 8
+_SHOWN.maxstring = _SHOWN.maxother = 80
+
+
+def _shown(value: Any) -> str:
+    """``repr(value)`` for a message, shortened when long (``[1, 2, ...]``, ``'abc...xyz'``)."""
+    return _SHOWN.repr(value)
+
+
 def _convert(value: Any, tp: Any, where: str) -> Any:
     origin = get_origin(tp)
     if origin in (Union, types.UnionType):
@@ -385,46 +418,46 @@ def _convert(value: Any, tp: Any, where: str) -> Any:
             except ScenarioError as exc:
                 errors.append(str(exc))
         if isinstance(value, float) and not math.isfinite(value):
-            raise ScenarioError(f"{where}: must be finite, got {value!r}")
+            raise ScenarioError(f"{where}: must be finite, got {_shown(value)}")
         if isinstance(value, (list, tuple)):
             bad = [v for v in value if isinstance(v, float) and not math.isfinite(v)]
             if bad:
-                raise ScenarioError(f"{where}: must be finite, got {list(value)!r}")
+                raise ScenarioError(f"{where}: must be finite, got {_shown(list(value))}")
         if len(errors) == 1:   # one real alternative (X | None): its own, precise message
             raise ScenarioError(errors[0])
-        raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {value!r}")
+        raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {_shown(value)}")
     if origin is Literal:
         if value not in get_args(tp):
-            raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {value!r}")
+            raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {_shown(value)}")
         return value
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ScenarioError(f"{where}: must be a number, got {value!r}")
+            raise ScenarioError(f"{where}: must be a number, got {_shown(value)}")
         if isinstance(value, int) and abs(value) >= 2**1024:   # float() would overflow
             raise ScenarioError(f"{where}: must be finite, got an integer beyond 1.8e308")
         if not math.isfinite(value):
-            raise ScenarioError(f"{where}: must be finite, got {value!r}")
+            raise ScenarioError(f"{where}: must be finite, got {_shown(value)}")
         return float(value)
     if tp is int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise ScenarioError(f"{where}: must be an integer, got {value!r}")
+            raise ScenarioError(f"{where}: must be an integer, got {_shown(value)}")
         return value
     if tp is str:
         if not isinstance(value, str):
-            raise ScenarioError(f"{where}: must be a string, got {value!r}")
+            raise ScenarioError(f"{where}: must be a string, got {_shown(value)}")
         return value
     if tp is bool:
         if not isinstance(value, bool):
-            raise ScenarioError(f"{where}: must be true or false, got {value!r}")
+            raise ScenarioError(f"{where}: must be true or false, got {_shown(value)}")
         return value
     if origin is tuple:
         if not isinstance(value, (list, tuple)):
-            raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {value!r}")
+            raise ScenarioError(f"{where}: must be {_type_name(tp)}, got {_shown(value)}")
         item = get_args(tp)[0]
         return tuple(_convert(v, item, f"{where}[{k}]") for k, v in enumerate(value))
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
-            raise ScenarioError(f"{where}: must be a table, got {value!r}")
+            raise ScenarioError(f"{where}: must be a table, got {_shown(value)}")
         return _build(tp, value, where)
     raise ScenarioError(f"{where}: unsupported field type {tp}")  # pragma: no cover
 
@@ -441,27 +474,183 @@ def _build(cls: Any, data: dict[str, Any], where: str = "") -> Any:
     try:
         return cls(**kwargs)
     except ScenarioError as exc:
-        raise ScenarioError(f"{where + '.' if where else ''}{exc}") from None
+        msg = str(exc)
+        if where and not msg.startswith((f"{where}.", f"{where}:")):
+            msg = f"{where}.{msg}"   # the class's own check names its fields without the table
+        raise ScenarioError(msg) from None
 
 
 def from_dict(data: dict[str, Any]) -> Scenario:
     """A :class:`Scenario` from plain data (as read from TOML or JSON), strictly validated."""
     if not isinstance(data, dict):
         raise ScenarioError("scenario: must be a table of fields")
+    check_nesting(data)
     return typing.cast(Scenario, _build(Scenario, data))
 
 
+# ---------------------------------------------------------------------------------- nesting
+Path_ = list[str | int]
+
+
+def field_name(path: Sequence[str | int]) -> tuple[str, int]:
+    """The scenario field a path of keys and list indices lies in, as the messages write it
+    (``motor.D``, ``braces[0].online_targets``), and how many parts of the path it takes: the
+    path is followed while it names fields of the scenario's tables; the first part that is no
+    table (a value, or an unknown key) ends it."""
+    tp: Any = Scenario
+    out, used = "", 0
+    for part in path:
+        if isinstance(part, int):
+            inner = get_args(tp)[0] if get_origin(tp) is tuple and get_args(tp) else None
+            if inner is None or not dataclasses.is_dataclass(inner):
+                break
+            out, tp, used = f"{out}[{part}]", inner, used + 1
+            continue
+        out, used = (f"{out}.{part}" if out else str(part)), used + 1
+        hints = typing.get_type_hints(tp) if dataclasses.is_dataclass(tp) else {}
+        if part not in hints:
+            break
+        tp = hints[part]
+        if not dataclasses.is_dataclass(tp) and not (
+                get_origin(tp) is tuple and get_args(tp)
+                and dataclasses.is_dataclass(get_args(tp)[0])):
+            break
+    return out or "scenario", used
+
+
+def _deepest(value: Any, limit: int = MAX_NESTING) -> tuple[int, Path_]:
+    """(the nesting depth of lists and tables in ``value``, the path to the first list or table
+    found more than ``limit`` levels down, or [] when none is); iterative, so any depth is
+    measured."""
+    deepest, first = 0, None
+    stack: list[tuple[Any, int, Path_]] = [(value, 0, [])]
+    while stack:
+        v, depth, path = stack.pop()
+        if isinstance(v, dict):
+            items: Any = v.items()
+        elif isinstance(v, (list, tuple)):
+            items = enumerate(v)
+        else:
+            continue
+        depth += 1
+        deepest = max(deepest, depth)
+        if depth > limit and first is None:
+            first = path
+        stack.extend((child, depth, [*path, key]) for key, child in items)
+    return deepest, first or []
+
+
+def _too_deep(field: str, depth: int | None) -> ScenarioError:
+    levels = f"{depth} levels" if depth else "too deeply to parse"
+    return ScenarioError(f"{field}: lists or tables nested {levels}; no scenario field nests "
+                         f"more than {MAX_NESTING}")
+
+
+def check_nesting(data: Any, where: str = "") -> None:
+    """Refuse plain data nested more than :data:`MAX_NESTING` levels deep in one line that
+    names the field (``where``: the field whose value ``data`` is; empty: ``data`` is a whole
+    scenario, whose fields sit up to 3 levels down: its table, ``braces``, a brace's table)."""
+    limit = MAX_NESTING + (0 if where else 3)
+    depth, path = _deepest(data, limit)
+    if depth <= limit:
+        return
+    if where:
+        raise _too_deep(where, depth)
+    field, used = field_name(path)
+    value = data
+    for part in path[:used]:
+        value = value[part]
+    raise _too_deep(field, _deepest(value)[0])
+
+
+def _nesting_path(text: str, toml: bool) -> Path_:
+    """The keys and indices down to the first list or table nested more than
+    :data:`MAX_NESTING` levels deep in JSON or TOML text (for the message of a file too deep
+    for its parser; best effort: strings, comments and table headers are skipped, keys
+    followed)."""
+    stack: list[list[Any]] = []   # [kind, key or index, expecting a key]
+    table: Path_ = []             # TOML: the current [table] header
+    key: Path_ = []               # the key being assigned (TOML: at the top of a value)
+    pending: list[str] = []       # the last bare or quoted key read
+    seen: dict[str, int] = {}     # TOML: [[array]] headers met so far
+    i, n, line_start = 0, len(text), True
+    while i < n:
+        c = text[i]
+        if c == "\n":
+            line_start, i = True, i + 1
+            continue
+        if c in " \t\r":
+            i += 1
+            continue
+        if toml and c == "#":
+            i = text.find("\n", i) if "\n" in text[i:] else n
+            continue
+        if toml and not stack and line_start and c == "[":
+            end = text.find("\n", i)
+            end = n if end < 0 else end
+            header = text[i:end].split("#")[0].strip()
+            table = [part.strip().strip("\"'") for part in header.strip("[]").split(".")]
+            if header.startswith("[["):   # an array of tables: its k-th entry
+                seen[header] = seen.get(header, -1) + 1
+                table.append(seen[header])
+            i = end
+            continue
+        line_start = False
+        if c in "\"'":
+            quote = text[i:i + 3] if text[i:i + 3] in ('"""', "'''") else c
+            j = i + len(quote)
+            while j < n and not text.startswith(quote, j):
+                j += 2 if c == '"' and text[j] == "\\" else 1
+            pending = [text[i + len(quote):j]]
+            i = j + len(quote)
+            continue
+        if c in "[{":
+            stack.append([c, 0 if c == "[" else None, c == "{"])
+            if len(stack) > MAX_NESTING:
+                return [*table, *key, *(e[1] for e in stack[:-1] if e[1] is not None)]
+        elif c in "]}":
+            if stack:
+                stack.pop()
+            if toml and not stack:
+                key = []
+        elif c == ",":
+            if stack and stack[-1][0] == "[":
+                stack[-1][1] += 1
+            elif stack:
+                stack[-1][2] = True
+        elif c in ":=":
+            if stack and stack[-1][0] == "{" and stack[-1][2]:
+                stack[-1][1], stack[-1][2] = ".".join(pending), False
+            elif toml and not stack:
+                key = [part.strip().strip("\"'") for part in ".".join(pending).split(".")]
+        else:
+            j = i
+            while j < n and (text[j].isalnum() or text[j] in "_-."):
+                j += 1
+            pending = [text[i:max(j, i + 1)]]
+            i = max(j, i + 1)
+            continue
+        i += 1
+    return [*table, *key]
+
+
 # -------------------------------------------------------------------------------- overrides
-def _parse_value(text: str) -> Any:
+def _parse_value(text: str, key: str) -> Any:
+    """VALUE of ``--set KEY=VALUE``: JSON when it parses, else the text itself."""
     try:
-        return json.loads(text)
+        value = json.loads(text)
     except ValueError:   # JSONDecodeError, or an integer of more than 4300 digits
         return text
+    except RecursionError:   # thousands of [ or {: too deep for the parser itself
+        raise _too_deep(f"--set {key}", None) from None
+    check_nesting(value, f"--set {key}")
+    return value
 
 
 def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
     """Apply ``KEY=VALUE`` overrides (dotted keys, list indices) to complete scenario data
     (as :meth:`Scenario.to_dict` gives): every key must already exist."""
+    check_nesting(data)
     out = json.loads(json.dumps(data))
     for item in overrides:
         key, eq, text = item.partition("=")
@@ -485,7 +674,7 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
             else:
                 raise ScenarioError(f"--set {key}: '{'.'.join(parts[:depth])}' has no fields")
             if depth == len(parts) - 1:
-                node[slot] = _parse_value(text)
+                node[slot] = _parse_value(text, key.strip())
             else:
                 node = node[slot]
     return out
@@ -510,8 +699,15 @@ def load_scenario(spec: str, overrides: Sequence[str] | None = None) -> Scenario
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
     except (OSError, ValueError) as exc:   # unreadable, not UTF-8, TOML/JSON errors, huge ints
         raise ScenarioError(f"scenario: {path.name} does not parse: {exc}") from None
+    except RecursionError:   # thousands of [ or {: too deep for the parser itself
+        where = field_name(_nesting_path(text, toml=path.suffix != ".json"))[0]
+        raise ScenarioError(f"scenario: {path.name}: {_too_deep(where, None)}") from None
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario: {path.name} must hold a table of fields")
+    try:
+        check_nesting(data)
+    except ScenarioError as exc:
+        raise ScenarioError(f"scenario: {path.name}: {exc}") from None
     data.setdefault("name", path.stem)
     scenario = from_dict(data)
     return scenario.with_overrides(overrides) if overrides else scenario

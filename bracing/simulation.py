@@ -52,6 +52,7 @@ class Simulation:
         self.robot = robot if robot is not None else self._load_robot(sc)
         robot = self.robot
         n = robot.n
+        engines.check_joint_count(n, f"'{robot.source.name}'")   # before any work on it
         _check_joint_lists(sc, robot)
         self.drive = DriveParameters.from_paper(n, **{k: getattr(sc.motor, k) for k in (
             "D", "Kt", "R", "L", "Im", "k", "dm", "Km", "Jm", "Dm", "Kv")})
@@ -130,7 +131,7 @@ class Simulation:
         for k, b in enumerate(self.scenario.braces[:self.robot.p]):
             if b.placement == "online" and not (b.map or b.online_targets):
                 raise ScenarioError(f"braces[{k}].placement: 'online' needs braces[{k}].map "
-                                    "(an optimal-brace map file) or braces[{k}].online_targets")
+                                    f"(an optimal-brace map file) or braces[{k}].online_targets")
 
     def check_surfaces(self) -> None:
         """Refuse brace surfaces that a brace point can never lie on (or never move along).
@@ -352,7 +353,7 @@ class Simulation:
         sc, geo = self.scenario, self.geometry
         b, fid = sc.braces[k], self.robot.brace_fids[k]
         if b.map:
-            payloads, points = self._targets_from_map(k, self._resolve(b.map))
+            payloads, points = self._targets_from_map(k, self._resolve(b.map, k))
         else:
             rows = [list(r) for r in b.online_targets]
             if any(len(r) not in (3, 4) for r in rows):
@@ -395,13 +396,13 @@ class Simulation:
                            for y in yd2])
         return payloads, points
 
-    def _resolve(self, path: str) -> Path:
+    def _resolve(self, path: str, k: int) -> Path:
         p = Path(path).expanduser()
         for cand in (p, SCENARIO_DIR / p, SCENARIO_DIR.parent / p):
             if cand.is_file():
                 return cand
-        raise ScenarioError(f"braces.map: no file '{path}' (relative to the working folder, "
-                            "scenarios/ or the project)")
+        raise ScenarioError(f"braces[{k}].map: no file '{path}' (relative to the working "
+                            "folder, scenarios/ or the project)")
 
     # ------------------------------------------------------------------------------- run
     def run(self, progress: Callable[[float], None] | None = None,

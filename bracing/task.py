@@ -139,6 +139,15 @@ class Task:
                 if a not in (0, 1, 2):
                     raise ScenarioError(
                         f"hand.axes: axes are 0 (x), 1 (y), 2 (z); got {list(sc.hand.axes)}")
+            if plane is not None:   # an axis along the joints' axis: the hand cannot move on it
+                inside = [a for a in range(3) if abs(plane.axis[a]) < 1.0 - 1e-9]
+                across = [a for a in sc.hand.axes if a not in inside]
+                if across:
+                    h, w = plane.axis_names
+                    raise ScenarioError(
+                        f"hand.axes: the arm moves in its {h}-{w} plane; it cannot move the "
+                        f"hand along world axis {across[0]}; allowed: {inside} (or [] for the "
+                        "plane)")
             S = np.diag([1.0 if k in sc.hand.axes else 0.0 for k in range(3)])
             hand_axes = tuple(sc.hand.axes)
         elif plane is not None:

@@ -174,7 +174,8 @@ def run(args: argparse.Namespace) -> int:
             print(f"{'written':28s} {args.out}")
     if result.stop_reason:
         from bracing.cli import ExitStatus
+        from bracing.errors import printable
 
-        sys.stderr.write(f"bracing: run stopped early: {result.stop_message}\n")
+        sys.stderr.write(f"bracing: run stopped early: {printable(result.stop_message)}\n")
         return ExitStatus.STOPPED_EARLY
     return 0

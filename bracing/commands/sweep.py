@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from bracing.commands.args import overrides_of, positive_int
-from bracing.errors import InvalidParameter
+from bracing.errors import InvalidParameter, printable
 from bracing.sweep import (
     PAPER_CENTERS_M,
     PAPER_PAYLOADS_KG,
@@ -224,7 +224,8 @@ def run(args: argparse.Namespace) -> int:
         raise SweepError(exc.message("use another --out or delete the file")) from None
     except SweepInterrupted as exc:
         sys.stderr.write(
-            f"bracing: interrupted; {exc.done}/{exc.total} points are saved in {exc.path}, "
+            f"bracing: interrupted; {exc.done}/{exc.total} points are saved in "
+            f"{printable(str(exc.path))}, "
             f"rerun the same command to resume\n"
         )
         return EXIT_SIGTERM if exc.signal_name == "SIGTERM" else EXIT_SIGINT

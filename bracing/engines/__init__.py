@@ -22,6 +22,34 @@ ENGINES = ("native", "python")
 #: set in the environment once the fallback warning was printed
 _WARNED = "BRACING_NATIVE_WARNED"
 
+#: The most joints (degrees of freedom) a run may have: the bound on the work of one run by its
+#: size (docs/assumptions.md, row 37). One integration step evaluates the dynamics about 2n + 6
+#: times (a forward-difference Jacobian), each with O(n^3) factorisations, so the work of a step
+#: grows as n^3 to n^4: the native core measured 0.3 ms per step at 8 joints, 24 ms at 64,
+#: 0.15 s at 96, 0.75 s at 128 and over a second at 200 (a 0.2 s run of a 200-joint chain took
+#: 3 min 20 s of CPU), planar chains on the 2-core machine. A 30 s run (1500-2500 steps) of 64
+#: joints takes about a minute; of 128 joints, half an hour; of 200, hours. The step budget
+#: (MAX_STEPS_PER_S) bounds the steps, not their size, so it cannot answer in seconds there.
+MAX_JOINTS = 64
+
+
+def check_joint_count(n: int, robot: str) -> None:
+    """Refuse a run of more than :data:`MAX_JOINTS` joints at once, in one line.
+
+    Args:
+        n: joints of the arm (after ``locked_joints``) [-].
+        robot: how the message names the arm.
+
+    Raises:
+        InvalidParameter: naming the robot, its joints, the bound and what to do.
+    """
+    if n > MAX_JOINTS:
+        raise InvalidParameter(
+            f"robot: {robot} has {n} joints; a run takes at most {MAX_JOINTS} (the work of an "
+            f"integration step grows as n^3 to n^4: about 24 ms at 64 joints, 0.75 s at 128, "
+            f"and a 30 s run takes some 2000 steps); lock joints with locked_joints or use a "
+            f"smaller model")
+
 
 def native_available() -> bool:
     """Whether the C++ core was built and loads."""
@@ -51,7 +79,12 @@ def resolve(engine: str | None = None) -> str:
 
 def run(problem: Problem, engine: str | None = None,
         progress: Callable[[float], None] | None = None) -> Samples:
-    """Solve ``problem`` with ``engine`` (see :func:`resolve`)."""
+    """Solve ``problem`` with ``engine`` (see :func:`resolve`).
+
+    Raises:
+        InvalidParameter: an unknown engine, or more than :data:`MAX_JOINTS` joints.
+    """
+    check_joint_count(problem.n, "the problem")
     name = resolve(engine)
     if name == "native":
         from bracing.engines import native
