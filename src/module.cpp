@@ -471,7 +471,7 @@ nb::dict ode_test(nb::ndarray<const double, nb::c_contig> A,
                   nb::ndarray<const double, nb::c_contig> u, double w,
                   nb::ndarray<const double, nb::c_contig> y0, nb::ndarray<const double, nb::c_contig> t_out,
                   const std::string& method, const std::string& jac, double jac_scale, double rtol,
-                  double atol, double max_step, int jacobian_age) {
+                  double atol, double max_step, int jacobian_age, bool control_quadratures) {
   const long m = static_cast<long>(y0.shape(0));
   if (A.ndim() != 2 || static_cast<long>(A.shape(0)) != m || static_cast<long>(A.shape(1)) != m ||
       static_cast<long>(u.shape(0)) != m)
@@ -492,6 +492,7 @@ nb::dict ode_test(nb::ndarray<const double, nb::c_contig> A,
   s.max_step = max_step;
   s.method = method;
   s.jacobian_age = jacobian_age;
+  s.control_quadratures = control_quadratures;
   Counters cnt;
   Rosenbrock integ(ode, s, cnt);
   Vec y = Vec::Zero(m + 1);
@@ -503,8 +504,10 @@ nb::dict ode_test(nb::ndarray<const double, nb::c_contig> A,
   const double T = t_out.data()[N - 1];
   long next = 1;
   Vec ys;
+  std::vector<double> times;  // the accepted steps' end times (the step-size controller's record)
   while (integ.t() < T - 1e-12 * std::max(1.0, T)) {
     integ.step(T);
+    times.push_back(integ.t());
     while (next < N && t_out.data()[next] <= integ.t() + 1e-12) {
       integ.interpolate(t_out.data()[next], ys);
       samples.row(next++) = ys.transpose();
@@ -512,6 +515,8 @@ nb::dict ode_test(nb::ndarray<const double, nb::c_contig> A,
   }
   nb::dict out;
   out["y"] = numpy(samples);
+  const size_t n_steps = times.size();
+  out["step_times"] = numpy(std::move(times), {n_steps});
   out["steps"] = cnt.steps;
   out["rejected"] = cnt.rejected;
   out["jacobians"] = cnt.jacobians;
@@ -539,5 +544,5 @@ NB_MODULE(_native, m) {
         "control"_a, "count"_a, "Seconds per right-hand side and per Pinocchio part.");
   m.def("ode_test", &bracing::ode_test, "A"_a, "u"_a, "w"_a, "y0"_a, "t_out"_a, "method"_a,
         "jac"_a, "jac_scale"_a, "rtol"_a, "atol"_a, "max_step"_a, "jacobian_age"_a,
-        "The integrator alone on y' = A y + u cos(w t), q' = |y|^2.");
+        "control_quadratures"_a, "The integrator alone on y' = A y + u cos(w t), q' = |y|^2.");
 }

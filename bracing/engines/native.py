@@ -135,12 +135,14 @@ def impact(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int]) ->
 def ode_test(A: np.ndarray, u: np.ndarray, w: float, y0: np.ndarray, t_out: np.ndarray, *,
              method: str = "rodas4", jac: str = "exact", jac_scale: float = 1.0,
              rtol: float = 1e-6, atol: float = 1e-8, max_step: float = np.inf,
-             jacobian_age: int = 1) -> dict[str, Any]:
+             jacobian_age: int = 1, control_quadratures: bool = True) -> dict[str, Any]:
     """The integrator alone on y' = A y + u cos(w t) with the quadrature q' = |y|^2 (explicit
-    stages): samples (len(t_out), m + 1) and counters. ``jac``: "exact" (A), "scaled"
-    (jac_scale A), "zero" or "fd"; a fixed step h is max_step = h with a huge rtol."""
+    stages): samples (len(t_out), m + 1), the accepted steps' end times ``step_times`` and
+    counters. ``jac``: "exact" (A), "scaled" (jac_scale A), "zero" or "fd"; a fixed step h is
+    max_step = h with a huge rtol; ``control_quadratures`` False leaves q out of the error
+    norm (as the engine's option of that name)."""
     return dict(_call(_native().ode_test, np.ascontiguousarray(A, dtype=float),
                       np.ascontiguousarray(u, dtype=float), float(w),
                       np.ascontiguousarray(y0, dtype=float), np.ascontiguousarray(t_out, float),
                       method, jac, float(jac_scale), float(rtol), float(atol), float(max_step),
-                      int(jacobian_age)))
+                      int(jacobian_age), bool(control_quadratures)))
