@@ -17,7 +17,7 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
-from bracing.errors import BracingError, one_line
+from bracing.errors import BracingError, one_line, printable
 
 #: subcommand name -> module implementing it (the order of the help's list)
 COMMANDS = {
@@ -95,7 +95,7 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2, no usage dump
-        sys.stderr.write(f"bracing: error: {message}\n")
+        sys.stderr.write(f"bracing: error: {_message(message)}\n")
         raise SystemExit(ExitStatus.USER_ERROR)
 
 
@@ -137,7 +137,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         sys.stdout.flush()  # a closed pipe shows here, inside the handler below
         return status
     except BracingError as exc:
-        sys.stderr.write(f"bracing: error: {one_line(str(exc), limit=None) or '(no message)'}\n")
+        sys.stderr.write(f"bracing: error: {_message(str(exc))}\n")
         return ExitStatus.USER_ERROR
     except KeyboardInterrupt:
         sys.stderr.write("bracing: interrupted\n")
@@ -148,6 +148,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return ExitStatus.BROKEN_PIPE
 
 
+
+
+def _message(message: str) -> str:
+    """A message as one line (a message that quotes a file or a library may hold newlines),
+    with the characters a terminal would act on escaped (a scenario or file name may hold ESC
+    sequences: they are shown, never run)."""
+    return printable(one_line(message, limit=None)) or "(no message)"
 
 
 if __name__ == "__main__":

@@ -392,6 +392,7 @@ def parse_robot(
     """
     src = resolve_robot(source) if isinstance(source, str) else source
     model, visual_model = _load_model(src, payload_frame, locked_joints, load_visuals)
+    _check_axes(model, model.createData(), src.name)
     kinds = _joint_kinds(model, src.name)
     if model.nv < 1:
         raise InvalidURDF(f"robot: '{src.name}' has no moving joint")
@@ -418,6 +419,20 @@ def parse_robot(
     model.inertias[joint] = base   # the template carries no payload
     return ParsedRobot(src, model, visual_model, kinds, reference_q, hand_frame, hand_fid, specs,
                        fids, payload_fid, joint, hf.placement.copy(), base)
+
+
+def _check_axes(model: pin.Model, data: pin.Data, robot_name: str) -> None:
+    """Refuse a joint whose axis is zero (``<axis xyz="0 0 0"/>``): it turns or slides nothing,
+    its column of every Jacobian is zero, and no plane of motion or task is defined by it."""
+    pin.computeJointJacobians(model, data, pin.neutral(model))
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        col = pin.getJointJacobian(model, data, j, LWA)[:, jm.idx_v]
+        if not np.linalg.norm(col) > 1e-12:
+            raise InvalidURDF(
+                f"robot: joint '{model.names[j]}' of '{robot_name}' has a zero axis (its <axis "
+                "xyz> has no length), so it moves nothing; give it a direction, or lock it with "
+                "locked_joints")
 
 
 class RobotModel:

@@ -19,7 +19,7 @@ from typing import Any
 
 from bracing.commands.args import overrides_of, positive_int
 from bracing.engines import ENGINES
-from bracing.errors import InvalidParameter
+from bracing.errors import InvalidParameter, printable
 from bracing.sweep import (
     PAPER_CENTERS_M,
     PAPER_PAYLOADS_KG,
@@ -35,7 +35,7 @@ from bracing.sweep import (
     run_sweep,
     sweep_provenance,
 )
-from bracing.sweep.executors import DASK_CONNECT_TIMEOUT_S
+from bracing.sweep.executors import DASK_CONNECT_TIMEOUT_S, MAX_CONNECT_TIMEOUT_S
 from bracing.sweep.store import check_store
 
 DEFAULT_SCENARIO = "fig16_base"
@@ -115,7 +115,8 @@ def register(subparsers: Any) -> None:
         "--connect-timeout",
         metavar="SECONDS",
         default=None,
-        help=f"how long to wait for the Dask scheduler (default {DASK_CONNECT_TIMEOUT_S:g} s)",
+        help=f"how long to wait for the Dask scheduler, at most {MAX_CONNECT_TIMEOUT_S:g} s "
+        f"(default {DASK_CONNECT_TIMEOUT_S:g} s)",
     )
     p.add_argument(
         "--scenario",
@@ -155,8 +156,9 @@ def _timeout(text: str | None) -> float:
         seconds = float(text)
     except ValueError:
         seconds = math.nan
-    if not 0 < seconds < math.inf:
-        raise InvalidParameter(f"--connect-timeout: expected a number of seconds > 0, got {text!r}")
+    if not 0 < seconds <= MAX_CONNECT_TIMEOUT_S:
+        raise InvalidParameter(f"--connect-timeout: expected a number of seconds > 0 and <= "
+                               f"{MAX_CONNECT_TIMEOUT_S:g}, got {text!r}")
     return seconds
 
 
@@ -226,7 +228,8 @@ def run(args: argparse.Namespace) -> int:
         raise SweepError(exc.message("use another --out or delete the file")) from None
     except SweepInterrupted as exc:
         sys.stderr.write(
-            f"bracing: interrupted; {exc.done}/{exc.total} points are saved in {exc.path}, "
+            f"bracing: interrupted; {exc.done}/{exc.total} points are saved in "
+            f"{printable(str(exc.path))}, "
             f"rerun the same command to resume\n"
         )
         return EXIT_SIGTERM if exc.signal_name == "SIGTERM" else EXIT_SIGINT

@@ -77,7 +77,7 @@ def check_online(sc: Scenario, robot: RobotModel) -> None:
     for k, b in enumerate(sc.braces[:robot.p]):
         if b.placement == "online" and not (b.map or b.online_targets):
             raise ScenarioError(f"braces[{k}].placement: 'online' needs braces[{k}].map "
-                                "(an optimal-brace map file) or braces[{k}].online_targets")
+                                f"(an optimal-brace map file) or braces[{k}].online_targets")
 
 
 def check_surfaces(robot: RobotModel, task: Task) -> None:

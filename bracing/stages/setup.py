@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bracing import engines
 from bracing.constraint import BraceConstraint
 from bracing.model import ParsedRobot, RobotModel
 from bracing.motor import DriveParameters
@@ -57,6 +58,7 @@ def build_setup(scenario: Scenario, robot: RobotModel | ParsedRobot | None = Non
         parsed = load_robot(sc)
     else:
         parsed = robot.parsed if isinstance(robot, RobotModel) else robot
+    engines.check_joint_count(parsed.n, f"'{parsed.source.name}'")   # before any work on it
     checks.check_joint_lists(sc, parsed)
     drive = drive_of(sc, parsed.n)
     arm = run_robot(sc, parsed, drive)

@@ -37,7 +37,7 @@ def online_map(setup: RunSetup, k: int) -> tuple[np.ndarray, np.ndarray]:
     sc, geo = setup.scenario, setup.geometry
     b, fid = sc.braces[k], setup.robot.brace_fids[k]
     if b.map:
-        payloads, points = targets_from_map(setup, k, resolve_map(b.map))
+        payloads, points = targets_from_map(setup, k, resolve_map(b.map, k))
     else:
         rows = [list(r) for r in b.online_targets]
         if any(len(r) not in (3, 4) for r in rows):
@@ -86,12 +86,12 @@ def targets_from_map(setup: RunSetup, k: int, path: Path) -> tuple[np.ndarray, n
     return payloads, points
 
 
-def resolve_map(path: str) -> Path:
+def resolve_map(path: str, k: int) -> Path:
     """A map file: as given (relative to the working folder), else in scenarios/ or the
     project folder."""
     p = Path(path).expanduser()
     for cand in (p, SCENARIO_DIR / p, SCENARIO_DIR.parent / p):
         if cand.is_file():
             return cand
-    raise ScenarioError(f"braces.map: no file '{path}' (relative to the working folder, "
-                        "scenarios/ or the project)")
+    raise ScenarioError(f"braces[{k}].map: no file '{path}' (relative to the working "
+                        "folder, scenarios/ or the project)")
