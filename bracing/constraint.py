@@ -1,15 +1,15 @@
-"""Brace points on plane surfaces: the constraint of Eq. 2-13 and the algebraic force relation
-A f_n = a - B tau of Eq. 1 and 15-19.
+"""Brace points on plane surfaces: the constraint of Eq. 2-13, the algebraic force relation
+A f_n = a - B tau of Eq. 1 and 15-19 and the Painlevé margin (the Python twin of
+``src/constraint.cpp``).
 
 Brace point i sits at r_i(q) (Eq. 3) on the plane C_i(r) = n_i · r - d_i = 0 (Eq. 2). Then
 dC_i/dr = n_i, dC_i/dq = n_i^T J_i (J_i the linear world Jacobian of Eq. 4),
 j_ci = J_i^T n_i / |n_i| (Eq. 5) and the drift of Eq. 12 is
-qd^T [d/dq (dC_i/dq)] qd = n_i · (dJ_i/dt qd), the classical acceleration of the point at zero
-joint acceleration. The sliding direction of Eq. 6,
-rdot_i / |rdot_i|, is regularised near zero sliding speed as rdot_t / sqrt(|rdot_t|^2 + w^2) with
-rdot_t the velocity in the surface plane and w the regularisation width [m/s].
+theta_dot^T [d/dq (dC_i/dq)] theta_dot = n_i · (dJ_i/dt theta_dot), the classical acceleration of
+the point at zero joint acceleration. The sliding direction of Eq. 6, rdot_i / |rdot_i|, is
+regularised near zero sliding speed as rdot_t / sqrt(|rdot_t|^2 + w^2) with rdot_t the velocity
+in the surface plane and w the regularisation width [m/s].
 """
-
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -68,7 +68,7 @@ class ConstraintTerms(NamedTuple):
         Cq: dC/dq^T (p, n) [m/rad · |n|].
         Jc_T: J_c^T of Eq. 5, 7 (n, p) [m/rad].
         Jt_T: J_t^T of Eq. 6, 8 with the regularised sliding direction (n, p) [m/rad].
-        drift: qd^T [d/dq (dC/dq^T)] qd of Eq. 12 (p,) [m/s^2 · |n|].
+        drift: theta_dot^T [d/dq (dC/dq^T)] theta_dot of Eq. 12 (p,) [m/s^2 · |n|].
         slip: sliding speed |rdot_t| (p,) [m/s].
         slip_dir: regularised sliding direction (p, 3) [-], magnitude < 1.
         P: diag entries 1/|dC_i/dr| (p,) of Eq. 15 [1/|n|].
@@ -136,17 +136,17 @@ class BraceConstraint:
                                float(np.sqrt(self.width2)))
 
     def terms(self, r: np.ndarray, J: np.ndarray, drift_vec: np.ndarray,
-              dq: np.ndarray) -> ConstraintTerms:
+              dtheta: np.ndarray) -> ConstraintTerms:
         """Evaluate Eq. 2-13 at one state.
 
         Args:
             r: brace point positions (p, 3) [m].
             J: their linear world Jacobians (p, 3, n) [m/rad] (Eq. 4).
             drift_vec: their classical accelerations at zero joint acceleration (p, 3) [m/s^2].
-            dq: joint rates (n,) [rad/s].
+            dtheta: joint rates (n,) [rad/s].
         """
         nrm, un = self.normals, self.unit_normals
-        rdot = J @ dq                                             # (p, 3)
+        rdot = J @ dtheta                                             # (p, 3)
         C = (nrm * r).sum(axis=1) - self.offsets                   # Eq. 2
         Cdot = (nrm * rdot).sum(axis=1)
         drift = (nrm * drift_vec).sum(axis=1)                     # Eq. 12
@@ -165,7 +165,7 @@ class ForceRelation(NamedTuple):
 
     Attributes:
         B: (dC/dq^T) M^{-1} (p, n) of Eq. 16 [m/(rad·kg·m^2)].
-        a: B (D dq + h + g) - drift of Eq. 17 (p,) [m/s^2] (drift includes stabilisation).
+        a: B (D theta_dot + h + g) - drift of Eq. 17 (p,) [m/s^2] (drift includes stabilisation).
         A: M_c P - B J_t^T K of Eq. 19 (p, p) [m/(kg·m^2) per N·m... i.e. 1/kg].
         Mc: (dC/dq^T) M^{-1} (dC/dq^T)^T (p, p) of Eq. 15.
     """
@@ -201,7 +201,7 @@ def force_relation(
     Args:
         terms: the constraint terms at this state.
         Minv: inverse of the joint-space inertia (n, n) [1/(kg·m^2)]; M + J_m with motors (Eq. 20).
-        bias: D dq + h + g (n,) [N·m]; (D + D_m) dq + h + g with motors.
+        bias: D theta_dot + h + g (n,) [N·m]; (D + D_m) theta_dot + h + g with motors.
         stabilisation: extra constraint-acceleration term (p,) [m/s^2] added to the drift
             (Baumgarte: 2 alpha Cdot + beta^2 C), ``None`` for the exact Eq. 12.
     """

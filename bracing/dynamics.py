@@ -1,14 +1,23 @@
-"""The coupled constrained dynamics of robot and DC motors, Eq. 20-22 of the paper.
+"""The coupled constrained dynamics of robot and DC motors, Eq. 1 and 20-22 of the paper, and the
+arm with its payload (the Python twin of ``src/dynamics.cpp``).
 
-State x = (q, dq, i). With tau_m = K_m i, the mechanical rows of Eq. 22 read
+State (theta, theta_dot, i). With tau_m = K_m i, the mechanical rows of Eq. 22 read
 
-    (M + J_m) ddq - (J_c^T - J_t^T K) f_n = tau_m - h - g - (D + D_m) dq      (Eq. 20)
-    (dC/dq^T) ddq                          = -drift - (2 alpha Cdot + beta^2 C)  (Eq. 12, Baumgarte)
+    (M + J_m) theta_ddot - (J_c^T - J_t^T K) f_n = tau_m - h - g - (D + D_m) theta_dot  (Eq. 20)
+    (dC/dq^T) theta_ddot = -drift - (2 alpha Cdot + beta^2 C)                 (Eq. 12, Baumgarte)
 
-and the electrical rows L di/dt = v - R i - K_m dq (Eq. 21). The saddle-point system is solved by
-its Schur complement, which is exactly Eq. 1: f_n = A^{-1} (a - B tau_m), then
-ddq = (M + J_m)^{-1} (tau_m - bias + (J_c^T - J_t^T K) f_n). The Baumgarte term keeps the brace on
-its surface; the exact Eq. 12 is alpha = beta = 0.
+and the electrical rows L di/dt = v - R i - K_m theta_dot (Eq. 21, :mod:`bracing.motor`). The
+saddle-point system is solved by its Schur complement, which is exactly Eq. 1:
+f_n = A^{-1} (a - B tau_m), then theta_ddot = (M + J_m)^{-1} (tau_m - bias + (J_c^T - J_t^T K) f_n).
+The Baumgarte term keeps the brace on its surface; the exact Eq. 12 is alpha = beta = 0. A brace
+point that touches down takes a plastic impact (:meth:`CoupledDynamics.impact`).
+
+The payload is a point mass m at its frame (:class:`PayloadArm`: the model's link inertia plus
+the point, so that Pinocchio gives M(m), nle(m), g(m) of :mod:`bracing.problem`; the C++ core
+adds m J_P^T J_P etc. to the payload-0 terms, the same numbers to rounding).
+
+Names: q is Pinocchio's configuration, dtheta the joint rates theta_dot [rad/s], ddtheta
+theta_ddot [rad/s^2] (the names of :mod:`bracing.problem` and of the C++ core).
 """
 
 from __future__ import annotations
@@ -21,8 +30,9 @@ import pinocchio as pin
 
 from bracing.constraint import BraceConstraint, ConstraintTerms, ForceRelation, force_relation
 from bracing.errors import InvalidParameter
-from bracing.model import LWA, RobotModel
+from bracing.model import RobotModel
 from bracing.motor import DriveParameters
+from bracing.rigid_body import body_terms
 
 #: f_n of a free arm (no brace point in contact) [N]
 NO_FORCE = np.zeros(0)
@@ -33,14 +43,42 @@ class PainleveStop(Exception):
     """Friction made A of Eq. 19 vanish or change sign: the brace force would grow without bound."""
 
 
+class PayloadArm:
+    """A copy of a Pinocchio model whose payload point mass can be set (4 µs, no reparse): the
+    arm with the payload m [kg] at the frame ``payload_fid``, as M(m), nle(m), g(m) of
+    :mod:`bracing.problem` (the C++ core's ``PayloadArm``).
+
+    Args:
+        model: the arm without payload, armature = J_m (copied).
+        hand_fid: the hand frame id.
+        payload_fid: the payload point's frame id.
+    """
+
+    def __init__(self, model: pin.Model, hand_fid: int, payload_fid: int) -> None:
+        self.model = model.copy()
+        self.hand_fid = int(hand_fid)
+        frame = self.model.frames[int(payload_fid)]
+        self._joint = int(frame.parentJoint)
+        self._placement = frame.placement.copy()
+        self._base = self.model.inertias[self._joint].copy()
+        self.payload_kg = 0.0
+
+    def set_payload(self, mass_kg: float) -> None:
+        """Carry ``mass_kg`` [kg] from now on."""
+        if mass_kg != self.payload_kg:
+            point = pin.Inertia(float(mass_kg), np.zeros(3), np.zeros((3, 3)))
+            self.model.inertias[self._joint] = self._base + self._placement.act(point)
+            self.payload_kg = float(mass_kg)
+
+
 class StateTerms(NamedTuple):
-    """Model terms at one state (q, dq), shared by the controller and the dynamics.
+    """Model terms at one state (q, dtheta), shared by the controller and the dynamics.
 
     Attributes:
         Mbar: M + J_m (n, n) [kg·m^2].
         Minv: its inverse (n, n).
         nle: h + g (n,) [N·m].
-        bias: (D + D_m) dq + h + g (n,) [N·m].
+        bias: (D + D_m) theta_dot + h + g (n,) [N·m].
         hand: hand position (3,) [m].
         hand_vel: hand velocity (3,) [m/s].
         J_hand: hand linear Jacobian (3, n) [m/rad].
@@ -107,40 +145,30 @@ class CoupledDynamics:
     def braced(self) -> bool:
         return self.constraint is not None
 
-    def terms(self, q: np.ndarray, dq: np.ndarray, braced: bool | None = None,
+    def terms(self, q: np.ndarray, dtheta: np.ndarray, braced: bool | None = None,
               gravity: bool = False) -> StateTerms:
-        """Evaluate every model term at (q, dq): q Pinocchio's configuration, dq [rad/s].
+        """Evaluate every model term at (q, dtheta): q Pinocchio's configuration, dtheta the
+        joint rates theta_dot [rad/s].
 
         Args:
             braced: evaluate the brace terms (default: when there is a constraint).
             gravity: also evaluate g(q) [N·m] (``StateTerms.g``; else None).
         """
-        model, data = self.model, self.data
-        # M + J_m, h + g, joint Jacobians, velocities and the zero-ddq accelerations (drift)
-        pin.computeAllTerms(model, data, q, dq)
-        Mbar = data.M.copy()   # data.M / data.nle are views into Data
-        nle = data.nle.copy()
-        Minv = pin.computeMinverse(model, data, q)   # a new array
-        bias = nle + self._D_total * dq
-        hid = self.robot.hand_fid
-        hand = pin.updateFramePlacement(model, data, hid).translation   # of a new SE3
-        J_hand = pin.getFrameJacobian(model, data, hid, LWA)[:3]
-        brace = relation = None
         use_brace = self.braced if braced is None else (braced and self.braced)
-        if use_brace:
-            assert self.constraint is not None
-            fids = self.constraint.frame_ids
-            r = np.array([pin.updateFramePlacement(model, data, f).translation for f in fids])
-            J = np.array([pin.getFrameJacobian(model, data, f, LWA)[:3] for f in fids])
-            acc = np.array([pin.getFrameClassicalAcceleration(model, data, f, LWA).linear
-                            for f in fids])
-            brace = self.constraint.terms(r, J, acc, dq)
-            stab = self.two_alpha * brace.Cdot + self.beta2 * brace.C
-            relation = force_relation(brace, Minv, bias, stab)
-        g = pin.computeGeneralizedGravity(model, data, q).copy() if gravity else None
-        return StateTerms(Mbar=Mbar, Minv=Minv, nle=nle, bias=bias, hand=hand,
-                          hand_vel=J_hand.dot(dq), J_hand=J_hand, brace=brace,
-                          relation=relation, g=g)
+        cons = self.constraint if use_brace else None
+        body = body_terms(self.model, self.data, q, dtheta, self.robot.hand_fid,
+                          None if cons is None else cons.frame_ids, gravity)
+        bias = body.nle + self._D_total * dtheta                       # (D + D_m) dtheta + h + g
+        brace = relation = None
+        if cons is not None:
+            assert body.brace_r is not None and body.brace_J is not None
+            assert body.brace_a0 is not None
+            brace = cons.terms(body.brace_r, body.brace_J, body.brace_a0, dtheta)  # Eq. 2-13
+            stab = self.two_alpha * brace.Cdot + self.beta2 * brace.C            # Baumgarte
+            relation = force_relation(brace, body.Minv, bias, stab)              # Eq. 15-19
+        return StateTerms(Mbar=body.M, Minv=body.Minv, nle=body.nle, bias=bias, hand=body.hand,
+                          hand_vel=body.J_hand.dot(dtheta), J_hand=body.J_hand, brace=brace,
+                          relation=relation, g=body.g)
 
     def check_painleve(self, st: StateTerms) -> None:
         """Raise :class:`PainleveStop` when friction drives A (Eq. 19) to zero or below."""
@@ -159,30 +187,32 @@ class CoupledDynamics:
                 "would make the brace force grow without bound")
 
     def accelerations(self, st: StateTerms, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """ddq [rad/s^2] and f_n [N] for joint torques tau [N·m] (the mechanical rows of Eq. 22)."""
+        """ddtheta [rad/s^2] and f_n [N] for joint torques tau [N·m] (the mechanical rows of
+        Eq. 22: Eq. 1, then Eq. 20)."""
         tau = np.asarray(tau, dtype=float)
         if st.relation is None or st.brace is None:
             return st.Minv.dot(tau - st.bias), NO_FORCE
         self.check_painleve(st)
         fn = st.relation.force(tau)                                              # Eq. 1
         b = st.brace
-        ddq = st.Minv.dot(tau - st.bias + (b.Jc_T - b.Jt_T * b.K).dot(fn))        # Eq. 20
-        return ddq, fn
+        ddtheta = st.Minv.dot(tau - st.bias + (b.Jc_T - b.Jt_T * b.K).dot(fn))        # Eq. 20
+        return ddtheta, fn
 
     def rates(
-        self, st: StateTerms, dq: np.ndarray, i: np.ndarray, v: np.ndarray
+        self, st: StateTerms, dtheta: np.ndarray, i: np.ndarray, v: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(ddq [rad/s^2], f_n [N], di/dt [A/s]) of Eq. 22 for voltages v [V]."""
-        ddq, fn = self.accelerations(st, self.drive.torque(i))
-        return ddq, fn, self.drive.current_rate(v, i, dq)
+        """(ddtheta [rad/s^2], f_n [N], di/dt [A/s]) of Eq. 22 for voltages v [V]."""
+        ddtheta, fn = self.accelerations(st, self.drive.torque(i))
+        return ddtheta, fn, self.drive.current_rate(v, i, dtheta)
 
-    def impact(self, st: StateTerms, dq: np.ndarray) -> np.ndarray:
+    def impact(self, st: StateTerms, dtheta: np.ndarray) -> np.ndarray:
         """Plastic impact of the brace points of this constraint: the joint rates [rad/s] after
-        it. The approach speed along each normal (Cq dq < 0) is removed by the impulse that the
-        inertia M + J_m takes: dq+ = dq - M^-1 Cq^T (Cq M^-1 Cq^T)^-1 min(Cq dq, 0); a separating
-        point keeps its speed (no bounce)."""
+        it. The approach speed along each normal (Cq dtheta < 0) is removed by the impulse that
+        the inertia M + J_m takes:
+        dtheta+ = dtheta - M^-1 Cq^T (Cq M^-1 Cq^T)^-1 min(Cq dtheta, 0); a separating point
+        keeps its speed (no bounce)."""
         assert st.brace is not None
         Cq = st.brace.Cq
-        approach = np.minimum(Cq @ dq, 0.0)
+        approach = np.minimum(Cq @ dtheta, 0.0)
         lam = np.linalg.solve(Cq @ st.Minv @ Cq.T, approach)
-        return dq - st.Minv @ Cq.T @ lam
+        return dtheta - st.Minv @ Cq.T @ lam

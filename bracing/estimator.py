@@ -69,20 +69,20 @@ class PayloadObserver:
         self.gains = gains
         self.g_w = np.asarray(model.gravity.linear, dtype=float).copy()
 
-    def momentum(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+    def momentum(self, q: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
         """p_0 = M_0 theta_dot [N·m·s]."""
-        return pin.crba(self.model, self.data, q).dot(dq)
+        return pin.crba(self.model, self.data, q).dot(dtheta)
 
-    def rates(self, q: np.ndarray, dq: np.ndarray, tau_m: np.ndarray, tau_c: np.ndarray,
+    def rates(self, q: np.ndarray, dtheta: np.ndarray, tau_m: np.ndarray, tau_c: np.ndarray,
               p_hat: np.ndarray, m_hat: float) -> tuple[np.ndarray, float, float]:
         """(dp_hat/dt [N·m], dm_hat/dt [kg/s], m_raw [kg]) at one state."""
         model, data = self.model, self.data
         gains = self.gains
-        p0 = pin.crba(model, data, q).dot(dq)
-        C0 = pin.computeCoriolisMatrix(model, data, q, dq)
+        p0 = pin.crba(model, data, q).dot(dtheta)
+        C0 = pin.computeCoriolisMatrix(model, data, q, dtheta)
         g0 = pin.computeGeneralizedGravity(model, data, q)
         r = gains.observer_gain_per_s * (p0 - p_hat)
-        dp_hat = tau_m + tau_c - self.D * dq + C0.T.dot(dq) - g0 + r
+        dp_hat = tau_m + tau_c - self.D * dtheta + C0.T.dot(dtheta) - g0 + r
         J_P = pin.computeFrameJacobian(model, data, q, self.payload_fid, LWA)[:3]
         phi = -J_P.T.dot(self.g_w)
         m_raw = -float(phi.dot(r)) / (float(phi.dot(phi)) + 1e-12)

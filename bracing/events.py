@@ -24,7 +24,7 @@ from bracing.integrate import IntegratorStats, dopri5
 from bracing.problem import EVENT_TOL_S, MIN_STEP_S, TOUCH_GAP_M, step_budget
 
 if TYPE_CHECKING:
-    from bracing.engines.python import ClosedLoop
+    from bracing.closed_loop import ClosedLoop
 
 Points = tuple[int, ...]
 
@@ -127,7 +127,7 @@ class ContactEvents:
     def on_step(self, t: float, y: np.ndarray) -> np.ndarray | None:
         """After an accepted step ending at (t [s], y): handle the events inside it, in turn.
 
-        Returns the state at t re-integrated after the events (an impact changes dq), or None
+        Returns the state at t re-integrated after the events (an impact changes dtheta), or None
         when the step holds none. Raises :class:`LiftOffStop` at a lift-off with
         ``lift_off = "stop"``.
         """

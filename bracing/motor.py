@@ -111,9 +111,9 @@ class DriveParameters:
         Kvv = Rv / Kmv if Kv is None else _vector("Kv", Kv, n, positive=True)
         return cls(D=Dv, Km=Kmv, R=Rv, L=Lv, Jm=Jmv, Dm=Dmv, Kv=Kvv)
 
-    def current_rate(self, v: np.ndarray, i: np.ndarray, dq: np.ndarray) -> np.ndarray:
-        """di/dt [A/s] from Eq. 21: L di/dt = v - R i - K_m dq."""
-        return (v - self.R * i - self.Km * dq) * self.inv_L
+    def current_rate(self, v: np.ndarray, i: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+        """di/dt [A/s] from Eq. 21: L di/dt = v - R i - K_m dtheta."""
+        return (v - self.R * i - self.Km * dtheta) * self.inv_L
 
     def torque(self, i: np.ndarray) -> np.ndarray:
         """Joint torque K_m i [N·m] of Eq. 20."""
@@ -128,7 +128,7 @@ class VoltageLaw:
     controlled and the current follows with the electrical lag L/R and the back-EMF. With a gain
     K_i > 0 it is a current-controlled drive (the torque source Eq. 23 assumes): the back-EMF is
     fed forward and the current error fed back,
-        v = K_v tau + K_m dq + K_i (tau / K_m - i),
+        v = K_v tau + K_m dtheta + K_i (tau / K_m - i),
     so that i follows tau / K_m with the time constant L / (R + K_i). Then v is clipped at the
     voltage limit when the limits saturate.
 
@@ -161,11 +161,11 @@ class VoltageLaw:
         """-``voltage_limit`` [V], or None without a clip."""
         return self._lower
 
-    def voltage(self, tau: np.ndarray, dq: np.ndarray, i: np.ndarray) -> np.ndarray:
-        """v [V] for the torque command tau [N·m] at joint rates dq [rad/s], currents i [A]."""
+    def voltage(self, tau: np.ndarray, dtheta: np.ndarray, i: np.ndarray) -> np.ndarray:
+        """v [V] for the torque command tau [N·m] at joint rates dtheta [rad/s], currents i [A]."""
         v = self.Kv * tau
         if self._current_loop:
-            v = v + self.Km * dq + self.current_gain * (tau / self.Km - i)
+            v = v + self.Km * dtheta + self.current_gain * (tau / self.Km - i)
         lower, upper = self._lower, self.voltage_limit
         if lower is None or upper is None:
             return v

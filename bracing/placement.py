@@ -59,7 +59,7 @@ class PlacementMap:
         return slope * (x - m[j]) + T[j]
 
 
-def target_rate(b: np.ndarray, goal: np.ndarray, time_constant_s: float,
+def placement_rate(b: np.ndarray, goal: np.ndarray, time_constant_s: float,
                 speed_mps: float) -> np.ndarray:
     """db/dt [m/s]: first-order lag towards ``goal`` [m] with speed limit ``speed_mps``."""
     u = (goal - b) / time_constant_s

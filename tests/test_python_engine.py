@@ -1,12 +1,13 @@
 """The Python engine's fast path against its own reference.
 
 The closed loop of a pair of contact/control sets with at most one brace point each is written
-out as one function (``bracing.engines.python._PointLoop``: every run with one brace point, the
-free arm, a lifted point still braced). It must give the numbers of the classes of the equations
-(``ClosedLoop(problem, fused=False)``: BraceConstraint, force_relation, CoupledDynamics,
-BracingController, FreeController, VoltageLaw) bit for bit, because the integrator's step
-sequence follows the last bits of the rates: at random states, for every feature the fused loop
-covers, and over whole runs with events, the estimator and online placement. Also the two facts
+out as one function, its fast copy (``bracing.closed_loop_fused.FusedPointLoop``: every run with
+one brace point, the free arm, a lifted point still braced). It must give the numbers of the
+classes of the equations (``ClosedLoop(problem, fused=False)``: BraceConstraint, force_relation,
+CoupledDynamics, BracingController, FreeController, VoltageLaw) bit for bit, because the
+integrator's step sequence follows the last bits of the rates: at random states, for every
+feature the fused loop covers, and over whole runs with events, the estimator and online
+placement. Also the two facts
 of numpy the float arithmetic relies on, and the placement map against np.interp.
 """
 
@@ -20,6 +21,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from bracing.closed_loop import ClosedLoop
+from bracing.dynamics import PainleveStop
 from bracing.engines import python as engine
 from bracing.placement import PlacementMap
 from bracing.problem import Problem
@@ -96,7 +99,7 @@ CASES: dict[str, tuple[Callable[[Path], Problem], tuple[Points, Points]]] = {
 }
 
 
-def _states(loop: engine.ClosedLoop, count: int, seed: int) -> list[tuple[float, np.ndarray]]:
+def _states(loop: ClosedLoop, count: int, seed: int) -> list[tuple[float, np.ndarray]]:
     pr, lay = loop.problem, loop.layout
     rng = np.random.default_rng(seed)
     t_end = float(pr.t_out[-1])
@@ -120,7 +123,7 @@ def _states(loop: engine.ClosedLoop, count: int, seed: int) -> list[tuple[float,
 def test_the_fused_loop_gives_the_classes_numbers_bit_for_bit(case: str, tmp_path: Path) -> None:
     build, (contact, control) = CASES[case]
     pb = build(tmp_path)
-    fused, classes = engine.ClosedLoop(pb), engine.ClosedLoop(pb, fused=False)
+    fused, classes = ClosedLoop(pb), ClosedLoop(pb, fused=False)
     assert fused.plan(contact, control).point is not None       # the fused loop runs ...
     assert classes.plan(contact, control).point is None         # ... and is compared
     checked = 0
@@ -129,8 +132,8 @@ def test_the_fused_loop_gives_the_classes_numbers_bit_for_bit(case: str, tmp_pat
             loop.segment = next(s for s in pb.segments() if s[0] <= t <= s[1])
         try:
             out_c, fn_c, v_c = classes.derivative(t, y, contact, control)
-        except engine.PainleveStop:
-            with pytest.raises(engine.PainleveStop):
+        except PainleveStop:
+            with pytest.raises(PainleveStop):
                 fused.derivative(t, y, contact, control)
             continue
         out_f, fn_f, v_f = fused.derivative(t, y, contact, control)
