@@ -79,13 +79,15 @@ nanobind_add_module(_native NOMINSIZE
   src/model_io.cpp
   src/rigid_body.cpp
   src/constraint.cpp
+  src/motor.cpp
+  src/dynamics.cpp
   src/control.cpp
   src/estimator.cpp
+  src/placement.cpp
+  src/closed_loop.cpp
   src/integrate.cpp
   src/events.cpp
-  src/simulate.cpp
-  src/dynamics.cpp
-  src/system.cpp)
+  src/simulate.cpp)
 target_include_directories(_native PRIVATE src)
 target_link_libraries(_native PRIVATE pinocchio::pinocchio_default)
 target_compile_definitions(_native PRIVATE BRACING_PINOCCHIO_VERSION="${pinocchio_VERSION}")

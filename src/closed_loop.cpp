@@ -1,4 +1,4 @@
-#include "system.hpp"
+#include "closed_loop.hpp"
 
 #include <cmath>
 #include <cstdio>
@@ -7,10 +7,11 @@
 
 #include "control.hpp"
 #include "estimator.hpp"
+#include "placement.hpp"
 
 namespace bracing {
 
-System::System(const Problem& problem)
+ClosedLoop::ClosedLoop(const Problem& problem)
     : pb(problem),
       body(problem.model_text, problem.hand_fid, problem.payload_fid, problem.brace_fids),
       n(problem.n),
@@ -50,18 +51,18 @@ System::System(const Problem& problem)
   }
 }
 
-void System::set_sets(const std::vector<int>& contact_set, const std::vector<int>& control_set) {
+void ClosedLoop::set_sets(const std::vector<int>& contact_set, const std::vector<int>& control_set) {
   contact = contact_set;
   control = control_set;
 }
 
-Vec System::q_of(const Vec& theta) const {
+Vec ClosedLoop::q_of(const Vec& theta) const {
   Vec q;
   q_into(theta, q);
   return q;
 }
 
-void System::q_into(const Eigen::Ref<const Vec>& theta, Vec& q) const {
+void ClosedLoop::q_into(const Eigen::Ref<const Vec>& theta, Vec& q) const {
   q.setZero(body.nq());
   for (int k = 0; k < n; ++k) {
     const int j = pb.joint_q_index[k];
@@ -74,7 +75,7 @@ void System::q_into(const Eigen::Ref<const Vec>& theta, Vec& q) const {
   }
 }
 
-Vec System::initial_state() const {
+Vec ClosedLoop::initial_state() const {
   Vec y = Vec::Zero(ny);
   y.head(n) = pb.theta0;
   if (pb.estimator) y[i_mhat] = pb.estimate_initial;  // p_hat(0) = M_0 theta_dot(0) = 0
@@ -96,7 +97,7 @@ namespace {
 
 }  // namespace
 
-void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
+void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   ++evaluations;
   dtheta_ = y.segment(n, n);
   cur_ = y.segment(2 * n, n);
@@ -121,8 +122,8 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   if (!own_ctrl) ctrl_.valid = false;  // its M would belong to an older configuration
   if (own_ctrl && !ctrl_.build(bt_, g_w, m_hat, pb.D, dtheta, same_q && ctrl_.valid) && checks)
     throw Stop("diverged", "diverged: the controller's mass matrix is not positive definite", t);
-  const LoadedModel& ctrl = own_ctrl ? ctrl_ : plant_;
-  brace_kinematics(pb, bt_, dtheta, which_, kin_, same_q);
+  const PayloadArm& ctrl = own_ctrl ? ctrl_ : plant_;
+  constraint_terms(pb, bt_, dtheta, which_, kin_, same_q);
 
   // brace targets b_k and their rates
   for (int k = 0; k < p; ++k) {
@@ -159,11 +160,12 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
     hand_torque(pb, bt_, dtheta, rd, drd, tau);                                // Eq. 31
     if (pb.free_gravity_compensation) tau += gravity_torque(bt_, g_w, m_hat);
   }
+  saturate_torque(pb, tau);
   Vec& v = v_;
-  motor_voltage(pb, tau, dtheta, cur, v, dv_di_);                              // Eq. 25
+  voltage_law(pb, tau, dtheta, cur, v, dv_di_);                                // Eq. 25
 
   // the plant (Eq. 1, 20, 21)
-  tau_m_ = pb.Km.cwiseProduct(cur);
+  motor_torque(pb, cur, tau_m_);                                               // Eq. 20
   double a_min = 0.0, r_min = 0.0;
   if (in_contact) {
     brace_force(rel_plant_, tau_m_, fn_);                                      // Eq. 1
@@ -178,8 +180,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   f.resize(ny);
   f.head(n) = dtheta;
   f.segment(n, n) = ddtheta_;
-  f.segment(2 * n, n) =
-      (v - pb.R.cwiseProduct(cur) - pb.Km.cwiseProduct(dtheta)).cwiseQuotient(pb.L);
+  current_rate(pb, v, cur, dtheta, f.segment(2 * n, n));                      // Eq. 21
   if (pb.estimator) {
     tau_c_.setZero(n);
     if (in_contact) tau_c_.noalias() = rel_plant_.WT * fn_;
@@ -201,7 +202,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   double fric = 0.0, work = 0.0;
   for (int j = 0; j < static_cast<int>(contact.size()); ++j) {
     const int k = contact[j];
-    fric += pb.friction_K[k] * fn_[j] * kin_.s[k].dot(kin_.rdot[k]);
+    fric += pb.friction_K[k] * fn_[j] * kin_.slip_dir[k].dot(kin_.rdot[k]);
     work += fn_[j] * pb.P[k] * kin_.Cdot[k];
   }
   f[qo + n + 2] = fric;
@@ -227,7 +228,7 @@ void System::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   }
 }
 
-void System::current_columns(const Vec& y, Mat& out) {
+void ClosedLoop::current_columns(const Vec& y, Mat& out) {
   const auto cur = y.segment(2 * n, n);
   out.setZero(ny, n);
   // G = K_m + (J_c^T - J_t^T K) d f_n / d i,  d f_n / d i = -A^-1 B K_m  (Eq. 1)
@@ -253,28 +254,28 @@ void System::current_columns(const Vec& y, Mat& out) {
   }
   for (int j = 0; j < s; ++j) {
     const int c = contact[j];
-    const double slip_power = pb.friction_K[c] * kin_.s[c].dot(kin_.rdot[c]);
+    const double slip_power = pb.friction_K[c] * kin_.slip_dir[c].dot(kin_.rdot[c]);
     const double cdot = pb.P[c] * kin_.Cdot[c];
     out.row(qo + n + 2) += slip_power * dfn.row(j);
     out.row(qo + n + 3) += cdot * dfn.row(j);
   }
 }
 
-void System::outputs(Vec& z) const {
+void ClosedLoop::outputs(Vec& z) const {
   const Eigen::Index s = fn_.size();
   z.resize(n + s);
   z.head(n) = v_;
   z.tail(s) = fn_;
 }
 
-void System::output_current_columns(Mat& out) const {
+void ClosedLoop::output_current_columns(Mat& out) const {
   const Eigen::Index s = fn_.size();
   out.setZero(n + s, n);
   out.topRows(n).diagonal() = dv_di_;
   if (s > 0) out.bottomRows(s) = dfn_;
 }
 
-void System::sample_aux(double t, const Vec& y, const Vec& z, Aux& aux) {
+void ClosedLoop::sample_aux(double t, const Vec& y, const Vec& z, Aux& aux) {
   q_into(y.head(n), q_);
   body.positions(q_, hand_r_, brace_r_);
   aux.v = z.head(n);
@@ -297,14 +298,14 @@ void System::sample_aux(double t, const Vec& y, const Vec& z, Aux& aux) {
   aux.a_min = aux.r_min = 0.0;
 }
 
-Vec System::impact(double t, const Vec& y, const std::vector<int>& set) {
+Vec ClosedLoop::impact(double t, const Vec& y, const std::vector<int>& set) {
   const Vec dtheta = y.segment(n, n);
   std::fill(which_.begin(), which_.end(), 0);
   for (const int k : set) which_[k] = 1;
   body.compute(q_of(y.head(n)), dtheta, false, false, bt_, true, &which_);
   if (!plant_.build(bt_, g_w, pb.payload_in(interval, t), pb.D, dtheta))
     throw Stop("diverged", "diverged: the mass matrix is not positive definite", t);
-  brace_kinematics(pb, bt_, dtheta, which_, kin_);
+  constraint_terms(pb, bt_, dtheta, which_, kin_);
   Mat Cq(set.size(), n);
   for (std::size_t j = 0; j < set.size(); ++j) Cq.row(static_cast<Eigen::Index>(j)) = kin_.Cq.row(set[j]);
   Vec out = y;

@@ -1,6 +1,7 @@
-// The closed loop as one right-hand side dy/dt = f(t, y) (bracing/problem.py): the plant of
-// Eq. 20-22 with the contact set, the controller of Eq. 23-25 / 31 with the control set and its own
-// payload (m(t) or the estimate), the estimator and placement states, and the energy quadratures.
+// The closed loop as one right-hand side dy/dt = f(t, y) (bracing/problem.py; the Python twin is
+// bracing/closed_loop.py): the plant of Eq. 1 and 20-22 with the contact set, the controller of
+// Eq. 23-25 / 31 with the control set and its own payload (m(t) or the estimate), the estimator
+// and placement states, and the energy quadratures of Eq. 29-30 and the power balance.
 //
 // State y = [theta (n), theta_dot (n), i (n), p_hat (n) and m_hat (estimator only),
 //            b_k (3 per online brace), then the quadratures: E_in (n), R i^2, D theta_dot^2,
@@ -15,6 +16,7 @@
 #include "constraint.hpp"
 #include "control.hpp"
 #include "dynamics.hpp"
+#include "motor.hpp"
 #include "problem.hpp"
 #include "rigid_body.hpp"
 
@@ -41,9 +43,9 @@ struct Aux {
   double a_min = 0.0, r_min = 0.0;  //!< Painlevé margins (contact set non-empty)
 };
 
-class System {
+class ClosedLoop {
  public:
-  explicit System(const Problem& pb);
+  explicit ClosedLoop(const Problem& pb);
 
   const Problem& pb;
   RigidBody body;
@@ -81,8 +83,8 @@ class System {
 
  private:
   BodyTerms bt_;
-  BraceKinematics kin_;
-  LoadedModel plant_, ctrl_;
+  ConstraintTerms kin_;
+  PayloadArm plant_, ctrl_;
   std::vector<char> which_;  //!< (p,) the brace points of the control set
   ForceRelation rel_plant_, rel_ctrl_;
   std::vector<Vec3> b_, bdot_;

@@ -4,14 +4,13 @@
 #include <cmath>
 #include <limits>
 
-#include <Eigen/Cholesky>
 #include <Eigen/Eigenvalues>
 #include <Eigen/LU>
 
 namespace bracing {
 
-void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dtheta,
-                      const std::vector<char>& which, BraceKinematics& kin,
+void constraint_terms(const Problem& pb, const BodyTerms& body, const Vec& dtheta,
+                      const std::vector<char>& which, ConstraintTerms& kin,
                       bool same_configuration) {
   const int p = pb.p, n = pb.n;
   if (!same_configuration || kin.Cq.rows() != p) {
@@ -25,10 +24,10 @@ void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dthet
     }
   }
   kin.rdot.resize(p);
-  kin.s.resize(p);
+  kin.slip_dir.resize(p);
   kin.Cdot.resize(p);
   kin.drift.resize(p);
-  kin.JtT.resize(n, p);
+  kin.Jt_T.resize(n, p);
   const double w2 = pb.slip_width * pb.slip_width;
   for (int k = 0; k < p; ++k) {
     if (!which[k]) continue;
@@ -39,12 +38,12 @@ void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dthet
     kin.drift[k] = nk.dot(pt.a0);                                        // Eq. 12
     const Vec3& u = pb.unit_normals[k];
     const Vec3 vt = kin.rdot[k] - u.dot(kin.rdot[k]) * u;
-    kin.s[k] = vt / std::sqrt(vt.squaredNorm() + w2);                    // Eq. 6
-    kin.JtT.col(k).noalias() = pt.J.transpose() * kin.s[k];             // Eq. 8
+    kin.slip_dir[k] = vt / std::sqrt(vt.squaredNorm() + w2);                    // Eq. 6
+    kin.Jt_T.col(k).noalias() = pt.J.transpose() * kin.slip_dir[k];             // Eq. 8
   }
 }
 
-void force_relation(const Problem& pb, const BraceKinematics& kin, const std::vector<int>& set,
+void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::vector<int>& set,
                     const Mat& Minv, const void* factor, long stamp, const Vec& bias,
                     ForceRelation& out) {
   const int s = static_cast<int>(set.size()), n = pb.n;
@@ -69,20 +68,20 @@ void force_relation(const Problem& pb, const BraceKinematics& kin, const std::ve
   // the velocity part: J_t^T, W, the Baumgarte drift, A (Eq. 19) and a (Eq. 17)
   out.WT.resize(n, s);
   out.a.resize(s);
-  Mat& JtT = out.JtT;
+  Mat& Jt_T = out.Jt_T;
   Vec& drift_total = out.drift_total;
-  JtT.resize(n, s);
+  Jt_T.resize(n, s);
   drift_total.resize(s);
   for (int j = 0; j < s; ++j) {
     const int k = set[j];
-    JtT.col(j) = kin.JtT.col(k);
-    out.WT.col(j) = out.Cq.row(j).transpose() * pb.P[k] - kin.JtT.col(k) * pb.friction_K[k];
+    Jt_T.col(j) = kin.Jt_T.col(k);
+    out.WT.col(j) = out.Cq.row(j).transpose() * pb.P[k] - kin.Jt_T.col(k) * pb.friction_K[k];
     drift_total[j] = kin.drift[k] + 2.0 * pb.alpha * kin.Cdot[k] +
                      pb.beta * pb.beta * kin.C[k];                     // Baumgarte
   }
   Mat& BJt = out.BJt;
   BJt.resize(s, s);
-  BJt.noalias() = out.BT.transpose() * JtT;
+  BJt.noalias() = out.BT.transpose() * Jt_T;
   out.A.resize(s, s);
   for (int i = 0; i < s; ++i)
     for (int j = 0; j < s; ++j)
@@ -117,15 +116,6 @@ void painleve_margin(const Problem& pb, const ForceRelation& rel, double& a_min,
   r_min = seig.eigenvalues().minCoeff();
   if (eig.info() != Eigen::Success || seig.info() != Eigen::Success)
     a_min = r_min = std::numeric_limits<double>::quiet_NaN();
-}
-
-Vec plastic_impact(const Mat& M, const Mat& Cq, const Vec& dtheta) {
-  const Eigen::LLT<Mat> llt(M);  // once per impact
-  const Mat BT = llt.solve(Cq.transpose());                 // M^-1 Cq^T
-  const Mat Mc = Cq * BT;
-  const Vec approach = (Cq * dtheta).cwiseMin(0.0);
-  const Vec lam = Mc.partialPivLu().solve(approach);
-  return dtheta - BT * lam;
 }
 
 }  // namespace bracing

@@ -1,5 +1,6 @@
 // Brace points on planes: the constraint of Eq. 2-13, the force relation A f_n = a - B tau of
-// Eq. 1 and 15-19, the Painlevé margin and the plastic impact (bracing/problem.py).
+// Eq. 1 and 15-19 and the Painlevé margin (bracing/problem.py; the Python twin is
+// bracing/constraint.py: ConstraintTerms, ForceRelation, force_relation, painleve_margin).
 #pragma once
 
 #include <vector>
@@ -11,22 +12,23 @@
 
 namespace bracing {
 
-//! Eq. 2-12 for the p brace points (C for all, the rest valid for the points computed).
-struct BraceKinematics {
-  std::vector<Vec3> rdot;  //!< r_dot_k = J_k theta_dot [m/s]
-  std::vector<Vec3> s;     //!< regularised sliding direction s_k of Eq. 6 [-]
-  Vec C;                   //!< C_k = n_k . r_k - d_k (Eq. 2) [m |n|]
-  Vec Cdot;                //!< n_k . r_dot_k [m/s |n|]
-  Vec drift;               //!< n_k . a_k0 (Eq. 12) [m/s^2 |n|]
-  Mat Cq;                  //!< (p, n) rows n_k^T J_k
-  Mat JtT;                 //!< (n, p) columns J_k^T s_k (Eq. 6, 8)
+//! Eq. 2-13 for the p brace points (C for all, the rest valid for the points computed); the
+//! positions r_k, Jacobians J_k and drifts a_k0 are the BodyTerms' (rigid_body.hpp).
+struct ConstraintTerms {
+  std::vector<Vec3> rdot;      //!< r_dot_k = J_k theta_dot [m/s]
+  std::vector<Vec3> slip_dir;  //!< regularised sliding direction s_k of Eq. 6 [-]
+  Vec C;                       //!< C_k = n_k . r_k - d_k (Eq. 2) [m |n|]
+  Vec Cdot;                    //!< n_k . r_dot_k [m/s |n|]
+  Vec drift;                   //!< n_k . a_k0 (Eq. 12) [m/s^2 |n|]
+  Mat Cq;                      //!< (p, n) rows n_k^T J_k
+  Mat Jt_T;                    //!< (n, p) columns J_k^T s_k (Eq. 6, 8)
 };
 
 //! Fills ``kin`` from ``body``: C for every brace point, the rest for the points with
 //! ``which[k]`` (their J and a0 are in ``body``); ``same_configuration``: C and Cq are those of
 //! the last call (body's q did not change), only the velocity terms are computed again.
-void brace_kinematics(const Problem& pb, const BodyTerms& body, const Vec& dtheta,
-                      const std::vector<char>& which, BraceKinematics& kin,
+void constraint_terms(const Problem& pb, const BodyTerms& body, const Vec& dtheta,
+                      const std::vector<char>& which, ConstraintTerms& kin,
                       bool same_configuration = false);
 
 //! Eq. 15-19 over a set of brace points, with the Baumgarte drift of problem.py. The
@@ -49,13 +51,13 @@ struct ForceRelation {
   const void* factor = nullptr;
   long stamp = -1;
   // scratch (kept to avoid allocations in the hot path)
-  Mat JtT, BJt;
+  Mat Jt_T, BJt;
   Vec drift_total;
 };
 
-//! ``Minv``: M^-1; ``factor`` and ``stamp`` identify it (LoadedModel's address and stamp), so
+//! ``Minv``: M^-1; ``factor`` and ``stamp`` identify it (PayloadArm's address and stamp), so
 //! that the configuration part is computed only when M or the set changed.
-void force_relation(const Problem& pb, const BraceKinematics& kin, const std::vector<int>& set,
+void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::vector<int>& set,
                     const Mat& Minv, const void* factor, long stamp, const Vec& bias,
                     ForceRelation& out);
 
@@ -65,8 +67,5 @@ void brace_force(const ForceRelation& rel, const Vec& tau, Vec& fn);
 //! (a_min, r_min) of the Painlevé test: smallest real part of eig(A), smallest eigenvalue of
 //! sym(M_c P) (A[0,0] and M_c[0,0] P_0 for one point).
 void painleve_margin(const Problem& pb, const ForceRelation& rel, double& a_min, double& r_min);
-
-//! Plastic impact: theta_dot+ = theta_dot - M^-1 Cq^T (Cq M^-1 Cq^T)^-1 min(Cq theta_dot, 0).
-Vec plastic_impact(const Mat& M, const Mat& Cq, const Vec& dtheta);
 
 }  // namespace bracing

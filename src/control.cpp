@@ -2,7 +2,6 @@
 
 #include <cmath>
 
-#include <Eigen/LU>
 
 namespace bracing {
 
@@ -21,7 +20,7 @@ void hand_torque(const Problem& pb, const BodyTerms& body, const Vec& dtheta, co
   out.noalias() = J.transpose() * f;
 }
 
-void add_brace_torque(const Problem& pb, const BodyTerms& body, const BraceKinematics& kin,
+void add_brace_torque(const Problem& pb, const BodyTerms& body, const ConstraintTerms& kin,
                       const std::vector<int>& set, const std::vector<Vec3>& b,
                       const std::vector<Vec3>& bdot, Vec& p_vec) {
   for (const int k : set) {
@@ -58,25 +57,11 @@ void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_ve
   tau.noalias() += rel.BT * sc.lam;
 }
 
-void motor_voltage(const Problem& pb, const Vec& tau, const Eigen::Ref<const Vec>& dtheta,
-                   const Eigen::Ref<const Vec>& cur, Vec& v, Vec& dv_di) {
-  v.resize(pb.n);
-  dv_di.setZero(pb.n);
+void saturate_torque(const Problem& pb, Vec& tau) {
+  if (!pb.saturate) return;
   for (int j = 0; j < pb.n; ++j) {
     const double lim = pb.effort_limit[j];
-    const double tj = (!pb.saturate || std::isinf(lim)) ? tau[j]
-                                                         : std::fmin(std::fmax(tau[j], -lim), lim);
-    double vj = pb.Kv[j] * tj;
-    if (pb.current_loop) {  // back-EMF fed forward, the current error fed back
-      vj += pb.Km[j] * dtheta[j] + pb.current_gain[j] * (tj / pb.Km[j] - cur[j]);
-      dv_di[j] = -pb.current_gain[j];
-    }
-    const double vl = pb.voltage_limit[j];
-    if (pb.saturate && !std::isinf(vl) && std::fabs(vj) > vl) {
-      vj = std::copysign(vl, vj);
-      dv_di[j] = 0.0;
-    }
-    v[j] = vj;
+    if (!std::isinf(lim)) tau[j] = std::fmin(std::fmax(tau[j], -lim), lim);
   }
 }
 

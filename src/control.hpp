@@ -1,10 +1,12 @@
-// The controllers of Eq. 23-25 and 31 with the hand target of Eq. 26-27 (bracing/problem.py):
+// The controllers of Eq. 23-24 and 31 with the hand target of Eq. 26-27 and the torque clip
+// (bracing/problem.py; the Python twin is bracing/control.py: CircleTarget.position,
+// HandTask.torque, BracingController.p_term, bracing_torque, FreeController.torque, Saturation):
 //   p = J_h^T [Kp_h (r_d - r_h) + Kd_h (rdot_d - J_h theta_dot)]
 //     + sum_{k in control} J_k^T [Kp_k (b_k - r_k) + Kd_k (bdot_k - rdot_k)]        (Eq. 24)
 //   braced: tau = B^+ (a - A f_nd) + (I - B^+ B) p, or C_q^T M_c^-1 (a - A f_nd - B p) + p (Eq. 23)
 //   free:   tau = J_h^T [...] (+ g(m))                                              (Eq. 31)
-//   v = K_v clip(tau), clipped again at the voltage limits when ``saturate``         (Eq. 25)
-//   current-controlled drive (K_i > 0): v = K_v tau + K_m theta_dot + K_i (tau / K_m - i)
+//   with ``saturate``: tau_j clipped to +-effort_limit_Nm[j]
+// (the voltage of Eq. 25 that the command becomes is motor.hpp's voltage_law)
 #pragma once
 
 #include <vector>
@@ -23,7 +25,7 @@ void hand_torque(const Problem& pb, const BodyTerms& body, const Vec& dtheta, co
                  const Vec3& drd, Vec& out);
 
 //! Adds the brace terms of Eq. 24 for the points ``set`` to ``p_vec`` [N m]; b, bdot (p,).
-void add_brace_torque(const Problem& pb, const BodyTerms& body, const BraceKinematics& kin,
+void add_brace_torque(const Problem& pb, const BodyTerms& body, const ConstraintTerms& kin,
                       const std::vector<int>& set, const std::vector<Vec3>& b,
                       const std::vector<Vec3>& bdot, Vec& p_vec);
 
@@ -36,9 +38,7 @@ struct ControlScratch {
 void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_vec, Vec& tau,
                     ControlScratch& scratch);
 
-//! v [V] = Eq. 25 with the actuator limits of ``saturate`` for tau [N m].
-//! v [V] of the torque command tau (Eq. 25, or the current loop), and d v_j / d i_j
-void motor_voltage(const Problem& pb, const Vec& tau, const Eigen::Ref<const Vec>& dtheta,
-                   const Eigen::Ref<const Vec>& cur, Vec& v, Vec& dv_di);
+//! tau [N m] clipped to +-effort_limit_Nm with ``saturate`` (an infinite limit: none).
+void saturate_torque(const Problem& pb, Vec& tau);
 
 }  // namespace bracing

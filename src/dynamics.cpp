@@ -2,6 +2,9 @@
 
 #include <cmath>
 
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+
 namespace bracing {
 
 bool spd_inverse(const Mat& M, Mat& Minv, Mat& L) {
@@ -37,7 +40,7 @@ bool spd_inverse(const Mat& M, Mat& Minv, Mat& L) {
   return true;
 }
 
-bool LoadedModel::build(const BodyTerms& body, const Vec3& g_w, double mass, const Vec& D,
+bool PayloadArm::build(const BodyTerms& body, const Vec3& g_w, double mass, const Vec& D,
                         const Vec& dtheta, bool same_configuration) {
   const Mat3X& Jp = body.payload.J;
   nle = body.nle0;
@@ -58,11 +61,20 @@ Vec gravity_torque(const BodyTerms& body, const Vec3& g_w, double mass) {
   return g;
 }
 
-void plant_acceleration(const LoadedModel& plant, const ForceRelation* rel, const Vec& tau_m,
+void plant_acceleration(const PayloadArm& plant, const ForceRelation* rel, const Vec& tau_m,
                         const Vec& fn, Vec& ddtheta, Vec& g) {
   g = tau_m - plant.bias;
   if (rel != nullptr && rel->size() > 0) g.noalias() += rel->WT * fn;
   ddtheta.noalias() = plant.Minv * g;
+}
+
+Vec plastic_impact(const Mat& M, const Mat& Cq, const Vec& dtheta) {
+  const Eigen::LLT<Mat> llt(M);  // once per impact
+  const Mat BT = llt.solve(Cq.transpose());                 // M^-1 Cq^T
+  const Mat Mc = Cq * BT;
+  const Vec approach = (Cq * dtheta).cwiseMin(0.0);
+  const Vec lam = Mc.partialPivLu().solve(approach);
+  return dtheta - BT * lam;
 }
 
 }  // namespace bracing

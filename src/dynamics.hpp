@@ -1,9 +1,11 @@
-// The arm with its payload point mass and the coupled plant of Eq. 20-22 (bracing/problem.py):
+// The arm with its payload point mass, the coupled plant of Eq. 1 and 20-22 and the plastic
+// impact (bracing/problem.py; the Python twin is bracing/dynamics.py: PayloadArm,
+// CoupledDynamics.accelerations, CoupledDynamics.impact):
 //   M(m) = M_0 + m J_P^T J_P,  nle(m) = nle_0 + m J_P^T (a_P0 - g_w),  g(m) = g_0 - m J_P^T g_w
 //   theta_ddot = M^-1 (K_m i - bias + (J_c^T - J_t^T K) f_n),  f_n = A^-1 (a - B K_m i)  (Eq. 1, 20)
-//   di/dt = (v - R i - K_m theta_dot) / L                                              (Eq. 21)
+//   theta_dot+ = theta_dot - M^-1 Cq^T (Cq M^-1 Cq^T)^-1 min(Cq theta_dot, 0)   (plastic impact)
+// (the current rate of Eq. 21 is in motor.hpp)
 #pragma once
-
 
 #include "constraint.hpp"
 #include "problem.hpp"
@@ -18,8 +20,8 @@ namespace bracing {
 //! M is not positive definite. ``L`` is scratch.
 bool spd_inverse(const Mat& M, Mat& Minv, Mat& L);
 
-//! M, nle, bias = nle + D theta_dot and M^-1 for one payload m [kg].
-struct LoadedModel {
+//! The arm with the payload m [kg]: M, nle, bias = nle + D theta_dot and M^-1.
+struct PayloadArm {
   double m = 0.0;
   Mat M;                 //!< (n, n) [kg m^2]
   Mat Minv;              //!< (n, n) M^-1 [1/(kg m^2)]
@@ -43,7 +45,10 @@ struct LoadedModel {
 Vec gravity_torque(const BodyTerms& body, const Vec3& g_w, double m);
 
 //! theta_ddot [rad/s^2] of Eq. 20 (``rel`` null or empty: no contact, f_n unused).
-void plant_acceleration(const LoadedModel& plant, const ForceRelation* rel, const Vec& tau_m,
+void plant_acceleration(const PayloadArm& plant, const ForceRelation* rel, const Vec& tau_m,
                         const Vec& fn, Vec& ddtheta, Vec& scratch);
+
+//! The plastic impact over the points of ``Cq`` (rows n_k^T J_k, M the plant's): theta_dot+.
+Vec plastic_impact(const Mat& M, const Mat& Cq, const Vec& dtheta);
 
 }  // namespace bracing

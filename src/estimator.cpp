@@ -1,6 +1,5 @@
 #include "estimator.hpp"
 
-#include <algorithm>
 #include <cmath>
 
 namespace bracing {
@@ -20,25 +19,6 @@ void observer_rates(const Problem& pb, const BodyTerms& body, const Vec3& g_w,
   const double gap = pb.estimate_max - lo;
   const double clipped = pb.estimate_max - 0.5 * (gap + std::sqrt(gap * gap + eps * eps));
   dm_hat = (clipped - m_hat) / pb.estimate_tau;
-}
-
-Vec3 placement_target(const Problem& pb, int k, double m) {
-  const Vec& grid = pb.placement_payload;
-  const std::vector<Vec3>& T = pb.placement_target[k];
-  const Eigen::Index size = grid.size();
-  if (size == 1 || m <= grid[0]) return T[0];
-  if (m >= grid[size - 1]) return T[size - 1];
-  const double* begin = grid.data();
-  const Eigen::Index j = std::upper_bound(begin, begin + size, m) - begin;  // grid[j-1] <= m < grid[j]
-  const double w = (m - grid[j - 1]) / (grid[j] - grid[j - 1]);
-  return T[j - 1] + w * (T[j] - T[j - 1]);
-}
-
-Vec3 placement_rate(const Problem& pb, int k, const Vec3& b, double m_hat) {
-  const Vec3 u = (placement_target(pb, k, m_hat) - b) / pb.placement_tau;
-  const double speed = u.norm();
-  if (speed == 0.0) return Vec3::Zero();
-  return u * std::min(1.0, pb.placement_speed / speed);
 }
 
 }  // namespace bracing

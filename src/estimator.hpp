@@ -1,9 +1,9 @@
-// The payload estimator (a generalized-momentum observer on the payload-0 model) and the online
-// brace placement that follows the estimate (bracing/problem.py):
+// The payload estimator, a generalized-momentum observer on the payload-0 model
+// (bracing/problem.py; the Python twin is bracing/estimator.py: PayloadObserver.rates):
 //   dp_hat/dt = tau_m + tau_c - D theta_dot + C_0^T theta_dot - g_0 + r,  r = K_O (M_0 theta_dot - p_hat)
 //   m_raw = -(phi . r) / (phi . phi + 1e-12),  phi = -J_P^T g_w
 //   dm_hat/dt = (sclip(m_raw, 0, m_max) - m_hat) / tau_m   (a smooth clip, problem.py)
-//   u = (T_k(m_hat) - b_k) / tau_b,  bdot_k = u min(1, v_max / |u|)
+// (the online brace placement that follows the estimate is placement.hpp)
 #pragma once
 
 #include "problem.hpp"
@@ -15,11 +15,5 @@ namespace bracing {
 void observer_rates(const Problem& pb, const BodyTerms& body, const Vec3& g_w,
                     const Vec& dtheta, const Vec& tau_m, const Vec& tau_c, const Vec& p_hat,
                     double m_hat, Vec& dp_hat, double& dm_hat);
-
-//! T_k(m) [m]: the placement map of brace k, linear in the payload grid, clamped at its ends.
-Vec3 placement_target(const Problem& pb, int k, double m);
-
-//! bdot_k [m/s] of the online brace at b_k [m] for the payload m_hat [kg].
-Vec3 placement_rate(const Problem& pb, int k, const Vec3& b, double m_hat);
 
 }  // namespace bracing

@@ -5,25 +5,27 @@
 #include <limits>
 #include <sstream>
 
+#include "simulate.hpp"
+
 namespace bracing {
 
-ContactEvents::ContactEvents(ClosedLoop& ode, const IntegratorSettings& settings, Counters& cnt,
+ContactEvents::ContactEvents(ClosedLoopOde& ode, const IntegratorSettings& settings, Counters& cnt,
                              Recorder& rec, const Vec& t_out, const Vec& y0)
-    : ode_(ode), sys_(ode.sys), set_(settings), cnt_(cnt), rec_(rec), t_out_(t_out),
+    : ode_(ode), loop_(ode.loop), set_(settings), cnt_(cnt), rec_(rec), t_out_(t_out),
       window_t_(0.0), window_y_(y0) {
-  armed.assign(sys_.p, 0);
+  armed.assign(loop_.p, 0);
 }
 
 bool ContactEvents::in_contact(int k) const {
-  return std::find(sys_.contact.begin(), sys_.contact.end(), k) != sys_.contact.end();
+  return std::find(loop_.contact.begin(), loop_.contact.end(), k) != loop_.contact.end();
 }
 
 bool ContactEvents::in_control(int k) const {
-  return std::find(sys_.control.begin(), sys_.control.end(), k) != sys_.control.end();
+  return std::find(loop_.control.begin(), loop_.control.end(), k) != loop_.control.end();
 }
 
 const Aux& ContactEvents::aux_at(double t, const Vec& y, bool checks) {
-  sys_.eval(t, y, f_, &aux_, checks);
+  loop_.eval(t, y, f_, &aux_, checks);
   return aux_;
 }
 
@@ -32,16 +34,16 @@ double ContactEvents::touch_value(int k, const Aux& aux) const {
 }
 
 double ContactEvents::release_value(int k, const Aux& aux) const {
-  return sys_.pb.lift_off_gap - aux.gap[k];
+  return loop_.pb.lift_off_gap - aux.gap[k];
 }
 
 double ContactEvents::event_value(double t, const Vec& y) {
   const Aux& aux = aux_at(t, y);
   double g = std::numeric_limits<double>::infinity();
-  for (const int k : sys_.contact) g = std::min(g, aux.fn[k]);
-  for (int k = 0; k < sys_.p; ++k)
+  for (const int k : loop_.contact) g = std::min(g, aux.fn[k]);
+  for (int k = 0; k < loop_.p; ++k)
     if (!in_contact(k)) g = std::min(g, touch_value(k, aux));
-  for (const int k : sys_.control)
+  for (const int k : loop_.control)
     if (!in_contact(k)) g = std::min(g, release_value(k, aux));
   return g;
 }
@@ -50,11 +52,11 @@ ContactEvents::Found ContactEvents::events_at(double t, const Vec& y, const Aux*
                                               double tol_n, double tol_m) {
   const Aux& aux = known != nullptr ? *known : aux_at(t, y);
   Found out;
-  for (const int k : sys_.contact)
+  for (const int k : loop_.contact)
     if (aux.fn[k] < tol_n) out.up.push_back(k);
-  for (int k = 0; k < sys_.p; ++k)
+  for (int k = 0; k < loop_.p; ++k)
     if (!in_contact(k) && touch_value(k, aux) < tol_m) out.down.push_back(k);
-  for (const int k : sys_.control)
+  for (const int k : loop_.control)
     if (!in_contact(k) &&
         std::find(out.down.begin(), out.down.end(), k) == out.down.end() &&
         release_value(k, aux) < tol_m)
@@ -99,10 +101,10 @@ void ContactEvents::locate(double ta, const Vec& ya, double tb, double gb, doubl
 }
 
 bool ContactEvents::on_step(double t, Vec& y, const Aux& end) {
-  const int p = sys_.p;
-  if (static_cast<int>(sys_.contact.size()) == p) {
+  const int p = loop_.p;
+  if (static_cast<int>(loop_.contact.size()) == p) {
     double fmin = std::numeric_limits<double>::infinity();
-    for (const int k : sys_.contact) fmin = std::min(fmin, end.fn[k]);
+    for (const int k : loop_.contact) fmin = std::min(fmin, end.fn[k]);
     if (fmin >= 0.0) {
       window_t_ = t;
       window_y_ = y;
@@ -114,7 +116,7 @@ bool ContactEvents::on_step(double t, Vec& y, const Aux& end) {
   bool replaced = false;
   for (int it = 0; it < 16; ++it) {
     if (!events_at(t, y, it == 0 ? &end : nullptr, 0.0, 0.0).any()) break;
-    const std::vector<int> contact0 = sys_.contact, control0 = sys_.control;
+    const std::vector<int> contact0 = loop_.contact, control0 = loop_.control;
     const double gb = event_value(t, y);
     double te;
     Vec ye;
@@ -122,7 +124,7 @@ bool ContactEvents::on_step(double t, Vec& y, const Aux& end) {
     Found ev = events_at(te, ye, nullptr, 1e-9, 1e-12);
     if (!ev.any()) ev = events_at(t, y, it == 0 ? &end : nullptr, 0.0, 0.0);
     for (const int k : ev.up) events.push_back({te, "lift_off", k});
-    if (!ev.up.empty() && !sys_.pb.lift_off_continue) {
+    if (!ev.up.empty() && !loop_.pb.lift_off_continue) {
       std::ostringstream m;
       m << "lift-off: brace [";
       for (std::size_t j = 0; j < ev.up.size(); ++j) m << (j ? ", " : "") << ev.up[j];
@@ -139,7 +141,7 @@ bool ContactEvents::on_step(double t, Vec& y, const Aux& end) {
       for (const int k : ev.down) armed[k] = 0;
       now.insert(now.end(), ev.down.begin(), ev.down.end());
       std::sort(now.begin(), now.end());
-      ye = sys_.impact(te, ye, now);
+      ye = loop_.impact(te, ye, now);
       for (const int k : ev.down) events.push_back({te, "touch_down", k});
     }
     for (const int k : ev.rel) events.push_back({te, "released", k});
@@ -149,7 +151,7 @@ bool ContactEvents::on_step(double t, Vec& y, const Aux& end) {
     for (const int k : now)
       if (std::find(ctrl.begin(), ctrl.end(), k) == ctrl.end()) ctrl.push_back(k);
     std::sort(ctrl.begin(), ctrl.end());
-    sys_.set_sets(now, ctrl);
+    loop_.set_sets(now, ctrl);
     y = advance(ode_, set_, cnt_, rec_, t_out_, te, ye, t, true);
     replaced = true;
     ta = te;

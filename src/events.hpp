@@ -8,9 +8,11 @@
 #include <string>
 #include <vector>
 
-#include "closed_loop.hpp"
+#include "closed_loop_ode.hpp"
 
 namespace bracing {
+
+struct Recorder;  // simulate.hpp
 
 struct ContactEvent {
   double t;           //!< [s]
@@ -20,7 +22,7 @@ struct ContactEvent {
 
 class ContactEvents {
  public:
-  ContactEvents(ClosedLoop& ode, const IntegratorSettings& settings, Counters& cnt,
+  ContactEvents(ClosedLoopOde& ode, const IntegratorSettings& settings, Counters& cnt,
                 Recorder& rec, const Vec& t_out, const Vec& y0);
 
   //! After an accepted step ending at (t, y) with the step end's by-products ``end``: handles
@@ -45,8 +47,8 @@ class ContactEvents {
   bool in_contact(int k) const;
   bool in_control(int k) const;
 
-  ClosedLoop& ode_;
-  System& sys_;
+  ClosedLoopOde& ode_;
+  ClosedLoop& loop_;
   const IntegratorSettings& set_;
   Counters& cnt_;
   Recorder& rec_;

@@ -15,11 +15,11 @@
 #include <vector>
 
 #include "closed_loop.hpp"
+#include "closed_loop_ode.hpp"
 #include "integrate.hpp"
 #include "problem.hpp"
 #include "rigid_body.hpp"
 #include "simulate.hpp"
-#include "system.hpp"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -297,7 +297,7 @@ std::vector<int> sorted_set(const std::vector<int>& s, int p, const char* name) 
 
 struct Probe {
   std::unique_ptr<Problem> pb;
-  std::unique_ptr<System> sys;
+  std::unique_ptr<ClosedLoop> sys;
   Vec y;
   double t;
 };
@@ -306,7 +306,7 @@ Probe probe(const nb::dict& problem, double t, nb::ndarray<const double, nb::c_c
             const std::vector<int>& contact, const std::vector<int>& control) {
   Probe pr;
   pr.pb = parse(problem);
-  pr.sys = std::make_unique<System>(*pr.pb);
+  pr.sys = std::make_unique<ClosedLoop>(*pr.pb);
   if (y.ndim() != 1 || static_cast<int>(y.shape(0)) != pr.sys->ny)
     fail("y: need a vector of the state size " + std::to_string(pr.sys->ny));
   pr.y = Eigen::Map<const Vec>(y.data(), pr.sys->ny);
@@ -344,7 +344,7 @@ nb::dict rhs(const nb::dict& problem, double t, nb::ndarray<const double, nb::c_
 nb::dict jacobian(const nb::dict& problem, double t, nb::ndarray<const double, nb::c_contig> y,
                   const std::vector<int>& contact, const std::vector<int>& control) {
   Probe pr = probe(problem, t, y, contact, control);
-  ClosedLoop ode(*pr.sys);
+  ClosedLoopOde ode(*pr.sys);
   Vec f;
   pr.sys->eval(t, pr.y, f, nullptr, false);
   Mat J, current;

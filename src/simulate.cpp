@@ -29,16 +29,16 @@ Recorder::Recorder(const Problem& pb, bool braced)
   alloc(brace_target, 3 * p);
 }
 
-void Recorder::record(int k, const Vec& y, const Aux& aux, const System& sys) {
+void Recorder::record(int k, const Vec& y, const Aux& aux, const ClosedLoop& loop) {
   const std::size_t K = static_cast<std::size_t>(k);
   for (int j = 0; j < n; ++j) {
     theta[K * n + j] = y[j];
     dtheta[K * n + j] = y[n + j];
     cur[K * n + j] = y[2 * n + j];
     v[K * n + j] = aux.v[j];
-    energy_in[K * n + j] = y[sys.nd + j];
+    energy_in[K * n + j] = y[loop.nd + j];
   }
-  for (int j = 0; j < 4; ++j) losses[K * 4 + j] = y[sys.nd + n + j];
+  for (int j = 0; j < 4; ++j) losses[K * 4 + j] = y[loop.nd + n + j];
   for (int j = 0; j < nfn; ++j) fn[K * nfn + j] = aux.fn[j];
   for (int a = 0; a < 3; ++a) {
     hand[K * 3 + a] = aux.hand[a];
@@ -51,11 +51,11 @@ void Recorder::record(int k, const Vec& y, const Aux& aux, const System& sys) {
       brace_target[(K * p + j) * 3 + a] = aux.b[j][a];
     }
     const bool touching =
-        std::find(sys.contact.begin(), sys.contact.end(), j) != sys.contact.end();
+        std::find(loop.contact.begin(), loop.contact.end(), j) != loop.contact.end();
     constraint[K * p + j] = touching ? aux.gap[j] : nan;
   }
   payload[K] = aux.m_plant;
-  payload_est[K] = sys.pb.estimator ? aux.m_hat : nan;
+  payload_est[K] = loop.pb.estimator ? aux.m_hat : nan;
   reached = k;
 }
 
@@ -88,9 +88,9 @@ void hermite(const OutputPoint& a, const OutputPoint& b, double t, Vec& z) {
 
 //! Records the samples in (t_prev, t] of the integrator's last step (and > after): the states
 //! from the integrator's interpolant; the outputs v, f_n from their own cubic Hermite between the
-//! step's output points (the Jacobians at both ends, ClosedLoop) and the positions from the
+//! step's output points (the Jacobians at both ends, ClosedLoopOde) and the positions from the
 //! kinematics, or, without output points, from an evaluation at the sample.
-void record_step(const Rosenbrock& integ, ClosedLoop& ode, Recorder& rec, const Vec& t_out,
+void record_step(const Rosenbrock& integ, ClosedLoopOde& ode, Recorder& rec, const Vec& t_out,
                  double after, int& next, double eps, SampleScratch& sc) {
   const OutputPoint *a = nullptr, *b = nullptr;
   bool dense = false;
@@ -103,11 +103,11 @@ void record_step(const Rosenbrock& integ, ClosedLoop& ode, Recorder& rec, const 
       integ.interpolate(t, sc.y);
       if (dense) {
         hermite(*a, *b, t, sc.z);
-        ode.sys.sample_aux(t, sc.y, sc.z, sc.aux);
+        ode.loop.sample_aux(t, sc.y, sc.z, sc.aux);
       } else {
-        ode.sys.eval(t, sc.y, sc.f, &sc.aux, true);
+        ode.loop.eval(t, sc.y, sc.f, &sc.aux, true);
       }
-      rec.record(next, sc.y, sc.aux, ode.sys);
+      rec.record(next, sc.y, sc.aux, ode.loop);
     }
     ++next;
   }
@@ -115,7 +115,7 @@ void record_step(const Rosenbrock& integ, ClosedLoop& ode, Recorder& rec, const 
 
 }  // namespace
 
-Vec advance(ClosedLoop& ode, const IntegratorSettings& settings, Counters& cnt, Recorder& rec,
+Vec advance(ClosedLoopOde& ode, const IntegratorSettings& settings, Counters& cnt, Recorder& rec,
             const Vec& t_out, double ta, const Vec& ya, double tb, bool record) {
   if (tb <= ta) return ya;
   IntegratorSettings set = settings;
@@ -147,8 +147,8 @@ IntegratorSettings settings_for(const Problem& pb) {
 RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
                    const std::function<void(double)>& progress) {
   RunResult res(pb);
-  System sys(pb);
-  ClosedLoop ode(sys);
+  ClosedLoop loop(pb);
+  ClosedLoopOde ode(loop);
   Recorder& rec = res.rec;
   const Vec& t_out = pb.t_out;
   const double T = t_out[t_out.size() - 1];
@@ -156,15 +156,15 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
   std::vector<double> bounds{0.0};
   for (const double b : pb.breakpoints()) bounds.push_back(b);
   bounds.push_back(T);
-  Vec y = sys.initial_state();
+  Vec y = loop.initial_state();
   double last_progress = 0.0;
   try {
-    sys.interval = pb.schedule_interval(0.5 * (bounds[0] + bounds[1]));
+    loop.interval = pb.schedule_interval(0.5 * (bounds[0] + bounds[1]));
     {
       Vec f;
       Aux aux;
-      sys.eval(0.0, y, f, &aux, true);
-      rec.record(0, y, aux, sys);
+      loop.eval(0.0, y, f, &aux, true);
+      rec.record(0, y, aux, loop);
     }
     ContactEvents events(ode, settings, res.counters, rec, t_out, y);
     IntegratorSettings main_settings = settings;
@@ -176,7 +176,7 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
       for (std::size_t s = 0; s + 1 < bounds.size(); ++s) {
         const double a = bounds[s], b = bounds[s + 1];
         if (!(b > a)) continue;
-        sys.interval = pb.schedule_interval(0.5 * (a + b));
+        loop.interval = pb.schedule_interval(0.5 * (a + b));
         Rosenbrock integ(ode, main_settings, res.counters);
         integ.start(a, y, h);
         while (integ.t() < b - eps) {
@@ -212,7 +212,7 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
     std::snprintf(buf, sizeof buf, " (stopped at t = %.2f s)", t_out[rec.reached]);
     res.stop_message += buf;
   }
-  res.evaluations = sys.evaluations;
+  res.evaluations = loop.evaluations;
   return res;
 }
 

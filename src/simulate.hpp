@@ -1,15 +1,35 @@
-// One whole run (bracing/problem.py): the segments of the payload schedule, the integrator, the
-// output samples at t_out, the contact events and the stops.
+// One whole run (bracing/problem.py; the Python twin is bracing/engines/python.py, run and
+// Recorder): the segments of the payload schedule, the integrator, the output samples at t_out
+// (every field of bracing.problem.Samples), the contact events and the stops.
 #pragma once
 
 #include <functional>
 #include <string>
 #include <vector>
 
-#include "closed_loop.hpp"
+#include "closed_loop_ode.hpp"
 #include "events.hpp"
 
 namespace bracing {
+
+//! The output samples, row-major, NaN until recorded.
+struct Recorder {
+  Recorder(const Problem& pb, bool braced);
+  int N, n, p, nfn;
+  std::vector<double> theta, dtheta, cur, v, fn, hand, hand_d, brace, constraint, energy_in,
+      losses, payload, payload_est, brace_target;
+  int reached = 0;  //!< index of the last sample recorded
+  //! Sample k: the state y with the by-products of its evaluation (the loop's current sets).
+  void record(int k, const Vec& y, const Aux& aux, const ClosedLoop& loop);
+  //! The run ends at t [s]: drop the samples after it.
+  void stop_at(const Vec& t_out, double t);
+};
+
+//! Integrates with the current contact sets from (ta, ya) to tb and returns the state there;
+//! with ``record``, records the output samples in (ta, tb] (bracing/events.py's
+//! ContactEvents._advance).
+Vec advance(ClosedLoopOde& ode, const IntegratorSettings& settings, Counters& cnt, Recorder& rec,
+            const Vec& t_out, double ta, const Vec& ya, double tb, bool record);
 
 struct RunResult {
   explicit RunResult(const Problem& pb) : rec(pb, pb.braced) {}
@@ -21,8 +41,7 @@ struct RunResult {
   long evaluations = 0;
 };
 
-//! The integrator settings of a problem (the user's rtol mapped to the method's, see
-//! docs/native.md).
+//! The integrator settings of a problem (its rtol, atol, max_step_s and the work bound).
 IntegratorSettings settings_for(const Problem& pb);
 
 //! Runs the problem; ``progress(t)`` (may be empty) is called a few times per simulated second.
