@@ -13,7 +13,7 @@ namespace bracing {
 
 ClosedLoop::ClosedLoop(const Problem& problem)
     : pb(problem),
-      body(problem.model_text, problem.hand_fid, problem.payload_fid, problem.brace_fids),
+      body(problem.model, problem.hand_fid, problem.payload_fid, problem.brace_fids),
       n(problem.n),
       p(problem.p) {
   if (body.nv() != n)
@@ -44,7 +44,7 @@ ClosedLoop::ClosedLoop(const Problem& problem)
   b_.assign(p, Vec3::Zero());
   bdot_.assign(p, Vec3::Zero());
   q_ = Vec::Zero(body.nq());
-  needs_payload_ = pb.estimator || pb.sched_m.cwiseAbs().maxCoeff() > 0.0;
+  needs_payload_ = pb.estimator || pb.payload_schedule_kg.cwiseAbs().maxCoeff() > 0.0;
   if (pb.braced) {
     for (int k = 0; k < p; ++k) contact.push_back(k);
     control = contact;
@@ -78,9 +78,9 @@ void ClosedLoop::q_into(const Eigen::Ref<const Vec>& theta, Vec& q) const {
 Vec ClosedLoop::initial_state() const {
   Vec y = Vec::Zero(ny);
   y.head(n) = pb.theta0;
-  if (pb.estimator) y[i_mhat] = pb.estimate_initial;  // p_hat(0) = M_0 theta_dot(0) = 0
+  if (pb.estimator) y[i_mhat] = pb.estimate_initial_kg;  // p_hat(0) = M_0 theta_dot(0) = 0
   for (int k = 0; k < p; ++k)
-    if (pb.online_slot[k] >= 0) y.segment<3>(i_b + 3 * pb.online_slot[k]) = pb.brace_target[k];
+    if (pb.online_slot[k] >= 0) y.segment<3>(i_b + 3 * pb.online_slot[k]) = pb.brace_target_m[k];
   return y;
 }
 
@@ -132,7 +132,7 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
       b_[k] = y.segment<3>(i_b + 3 * slot);
       bdot_[k] = placement_rate(pb, k, b_[k], m_hat);
     } else {
-      b_[k] = pb.brace_target[k];
+      b_[k] = pb.brace_target_m[k];
       bdot_[k].setZero();
     }
   }
@@ -288,7 +288,7 @@ void ClosedLoop::sample_aux(double t, const Vec& y, const Vec& z, Aux& aux) {
   for (int k = 0; k < p; ++k) {
     aux.gap[k] = (pb.normals[k].dot(brace_r_[k]) - pb.offsets[k]) * pb.P[k];  // Eq. 2
     const int slot = pb.online_slot[k];
-    aux.b[k] = slot >= 0 ? Vec3(y.segment<3>(i_b + 3 * slot)) : pb.brace_target[k];
+    aux.b[k] = slot >= 0 ? Vec3(y.segment<3>(i_b + 3 * slot)) : pb.brace_target_m[k];
   }
   aux.hand = hand_r_;
   Vec3 drd;

@@ -28,7 +28,7 @@ void constraint_terms(const Problem& pb, const BodyTerms& body, const Vec& dthet
   kin.Cdot.resize(p);
   kin.drift.resize(p);
   kin.Jt_T.resize(n, p);
-  const double w2 = pb.slip_width * pb.slip_width;
+  const double w2 = pb.slip_width_mps * pb.slip_width_mps;
   for (int k = 0; k < p; ++k) {
     if (!which[k]) continue;
     const PointTerms& pt = body.brace[k];
@@ -76,8 +76,8 @@ void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::ve
     const int k = set[j];
     Jt_T.col(j) = kin.Jt_T.col(k);
     out.WT.col(j) = out.Cq.row(j).transpose() * pb.P[k] - kin.Jt_T.col(k) * pb.friction_K[k];
-    drift_total[j] = kin.drift[k] + 2.0 * pb.alpha * kin.Cdot[k] +
-                     pb.beta * pb.beta * kin.C[k];                     // Baumgarte
+    drift_total[j] = kin.drift[k] + 2.0 * pb.baumgarte_alpha * kin.Cdot[k] +
+                     pb.baumgarte_beta * pb.baumgarte_beta * kin.C[k];  // Baumgarte
   }
   Mat& BJt = out.BJt;
   BJt.resize(s, s);

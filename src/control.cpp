@@ -6,9 +6,9 @@
 namespace bracing {
 
 void circle_target(const Problem& pb, double t, Vec3& rd, Vec3& drd) {
-  const double c = std::cos(pb.omega * t), s = std::sin(pb.omega * t);
-  rd = pb.circle_c + c * pb.circle_u + s * pb.circle_v;                 // Eq. 26
-  drd = (pb.omega * c) * pb.circle_v - (pb.omega * s) * pb.circle_u;    // Eq. 27
+  const double c = std::cos(pb.circle_omega * t), s = std::sin(pb.circle_omega * t);
+  rd = pb.circle_center_m + c * pb.circle_u_m + s * pb.circle_v_m;                 // Eq. 26
+  drd = (pb.circle_omega * c) * pb.circle_v_m - (pb.circle_omega * s) * pb.circle_u_m;    // Eq. 27
 }
 
 void hand_torque(const Problem& pb, const BodyTerms& body, const Vec& dtheta, const Vec3& rd,
@@ -34,7 +34,7 @@ void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_ve
                     ControlScratch& sc) {
   const int s = rel.size();
   sc.fnd.resize(s);
-  for (int j = 0; j < s; ++j) sc.fnd[j] = pb.fn_desired[rel.set[j]];
+  for (int j = 0; j < s; ++j) sc.fnd[j] = pb.fn_desired_N[rel.set[j]];
   Vec& w = sc.w;
   w = rel.a;
   w.noalias() -= rel.A * sc.fnd;
@@ -60,7 +60,7 @@ void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_ve
 void saturate_torque(const Problem& pb, Vec& tau) {
   if (!pb.saturate) return;
   for (int j = 0; j < pb.n; ++j) {
-    const double lim = pb.effort_limit[j];
+    const double lim = pb.effort_limit_Nm[j];
     if (!std::isinf(lim)) tau[j] = std::fmin(std::fmax(tau[j], -lim), lim);
   }
 }

@@ -34,7 +34,7 @@ double ContactEvents::touch_value(int k, const Aux& aux) const {
 }
 
 double ContactEvents::release_value(int k, const Aux& aux) const {
-  return loop_.pb.lift_off_gap - aux.gap[k];
+  return loop_.pb.lift_off_gap_m - aux.gap[k];
 }
 
 double ContactEvents::event_value(double t, const Vec& y) {

@@ -114,7 +114,7 @@ std::unique_ptr<Problem> parse(const nb::dict& d) {
   nb::str text;
   if (!nb::try_cast<nb::str>(item(d, "model"), text))
     fail("problem.model: need Pinocchio's text archive (a str)");
-  pb->model_text = text.c_str();
+  pb->model = text.c_str();
   pb->n = static_cast<int>(integer(d, "n"));
   const long n = pb->n;
   if (n < 1) fail("problem.n: need at least one joint");
@@ -126,8 +126,8 @@ std::unique_ptr<Problem> parse(const nb::dict& d) {
   pb->joint_unbounded = flags(d, "joint_unbounded", n);
   pb->hand_fid = static_cast<int>(integer(d, "hand_fid"));
   pb->payload_fid = static_cast<int>(integer(d, "payload_fid"));
-  pb->sched_t = vec(d, "payload_schedule_t_s");
-  pb->sched_m = vec(d, "payload_schedule_kg", static_cast<long>(pb->sched_t.size()));
+  pb->payload_schedule_t_s = vec(d, "payload_schedule_t_s");
+  pb->payload_schedule_kg = vec(d, "payload_schedule_kg", static_cast<long>(pb->payload_schedule_t_s.size()));
   pb->D = vec(d, "D", n);
   pb->Km = vec(d, "Km", n);
   pb->R = vec(d, "R", n);
@@ -139,14 +139,14 @@ std::unique_ptr<Problem> parse(const nb::dict& d) {
     pb->normals[k] = Eigen::Map<const Vec3>(normals.data() + 3 * k);
   pb->offsets = vec(d, "offsets", p);
   pb->friction_K = vec(d, "friction_K", p);
-  pb->slip_width = number(d, "slip_width_mps");
-  pb->alpha = number(d, "baumgarte_alpha");
-  pb->beta = number(d, "baumgarte_beta");
+  pb->slip_width_mps = number(d, "slip_width_mps");
+  pb->baumgarte_alpha = number(d, "baumgarte_alpha");
+  pb->baumgarte_beta = number(d, "baumgarte_beta");
   pb->painleve_ratio = number(d, "painleve_ratio");
-  pb->circle_c = vec3(d, "circle_center_m");
-  pb->circle_u = vec3(d, "circle_u_m");
-  pb->circle_v = vec3(d, "circle_v_m");
-  pb->omega = number(d, "circle_omega");
+  pb->circle_center_m = vec3(d, "circle_center_m");
+  pb->circle_u_m = vec3(d, "circle_u_m");
+  pb->circle_v_m = vec3(d, "circle_v_m");
+  pb->circle_omega = number(d, "circle_omega");
   pb->hand_Kp = mat3(d, "hand_Kp");
   pb->hand_Kd = mat3(d, "hand_Kd");
   auto bkp = array<double>(d, "brace_Kp", {p, 3, 3});
@@ -156,36 +156,36 @@ std::unique_ptr<Problem> parse(const nb::dict& d) {
   for (long k = 0; k < p; ++k) {
     pb->brace_Kp.push_back(Eigen::Map<const RowMat3>(bkp.data() + 9 * k));
     pb->brace_Kd.push_back(Eigen::Map<const RowMat3>(bkd.data() + 9 * k));
-    pb->brace_target.push_back(Eigen::Map<const Vec3>(btg.data() + 3 * k));
+    pb->brace_target_m.push_back(Eigen::Map<const Vec3>(btg.data() + 3 * k));
   }
-  pb->fn_desired = vec(d, "fn_desired_N", p);
+  pb->fn_desired_N = vec(d, "fn_desired_N", p);
   pb->weighted_inverse = flag(d, "weighted_inverse");
   pb->braced = flag(d, "braced");
   pb->free_gravity_compensation = flag(d, "free_gravity_compensation");
   pb->saturate = flag(d, "saturate");
-  pb->effort_limit = vec(d, "effort_limit_Nm", n);
-  pb->voltage_limit = vec(d, "voltage_limit_V", n);
-  pb->current_gain = vec(d, "current_loop_gain_V_per_A", n);
+  pb->effort_limit_Nm = vec(d, "effort_limit_Nm", n);
+  pb->voltage_limit_V = vec(d, "voltage_limit_V", n);
+  pb->current_loop_gain_V_per_A = vec(d, "current_loop_gain_V_per_A", n);
   pb->lift_off_continue = flag(d, "lift_off_continue");
-  pb->lift_off_gap = number(d, "lift_off_gap_m");
+  pb->lift_off_gap_m = number(d, "lift_off_gap_m");
   pb->estimator = flag(d, "estimator");
-  pb->observer_gain = number(d, "observer_gain_per_s");
-  pb->estimate_tau = number(d, "estimate_time_constant_s");
-  pb->estimate_initial = number(d, "estimate_initial_kg");
-  pb->estimate_max = number(d, "estimate_max_kg");
+  pb->observer_gain_per_s = number(d, "observer_gain_per_s");
+  pb->estimate_time_constant_s = number(d, "estimate_time_constant_s");
+  pb->estimate_initial_kg = number(d, "estimate_initial_kg");
+  pb->estimate_max_kg = number(d, "estimate_max_kg");
   pb->online = flags(d, "online", p);
-  pb->placement_payload = vec(d, "placement_payload_kg");
-  const long m = static_cast<long>(pb->placement_payload.size());
+  pb->placement_payload_kg = vec(d, "placement_payload_kg");
+  const long m = static_cast<long>(pb->placement_payload_kg.size());
   auto ptg = array<double>(d, "placement_target_m", {p, m, 3});
-  pb->placement_target.assign(p, std::vector<Vec3>(m));
+  pb->placement_target_m.assign(p, std::vector<Vec3>(m));
   for (long k = 0; k < p; ++k)
     for (long j = 0; j < m; ++j)
-      pb->placement_target[k][j] = Eigen::Map<const Vec3>(ptg.data() + 3 * (k * m + j));
-  pb->placement_tau = number(d, "placement_time_constant_s");
-  pb->placement_speed = number(d, "placement_speed_mps");
+      pb->placement_target_m[k][j] = Eigen::Map<const Vec3>(ptg.data() + 3 * (k * m + j));
+  pb->placement_time_constant_s = number(d, "placement_time_constant_s");
+  pb->placement_speed_mps = number(d, "placement_speed_mps");
   pb->rtol = number(d, "rtol");
   pb->atol = number(d, "atol");
-  pb->max_step = number(d, "max_step_s");
+  pb->max_step_s = number(d, "max_step_s");
   pb->t_out = vec(d, "t_out");
   pb->theta0 = vec(d, "theta0", n);
   pb->finish();
@@ -367,7 +367,7 @@ nb::object impact(const nb::dict& problem, double t, nb::ndarray<const double, n
 nb::dict body_terms(const nb::dict& problem, nb::ndarray<const double, nb::c_contig> q,
                     nb::ndarray<const double, nb::c_contig> v) {
   std::unique_ptr<Problem> pb = parse(problem);
-  RigidBody body(pb->model_text, pb->hand_fid, pb->payload_fid, pb->brace_fids);
+  RigidBody body(pb->model, pb->hand_fid, pb->payload_fid, pb->brace_fids);
   if (q.ndim() != 1 || static_cast<int>(q.shape(0)) != body.nq() || v.ndim() != 1 ||
       static_cast<int>(v.shape(0)) != body.nv())
     fail("body_terms: q (nq,), v (nv,)");

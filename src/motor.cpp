@@ -18,10 +18,10 @@ void voltage_law(const Problem& pb, const Vec& tau, const Eigen::Ref<const Vec>&
   for (int j = 0; j < pb.n; ++j) {
     double vj = pb.Kv[j] * tau[j];                                       // Eq. 25
     if (pb.current_loop) {  // back-EMF fed forward, the current error fed back
-      vj += pb.Km[j] * dtheta[j] + pb.current_gain[j] * (tau[j] / pb.Km[j] - i[j]);
-      dv_di[j] = -pb.current_gain[j];
+      vj += pb.Km[j] * dtheta[j] + pb.current_loop_gain_V_per_A[j] * (tau[j] / pb.Km[j] - i[j]);
+      dv_di[j] = -pb.current_loop_gain_V_per_A[j];
     }
-    const double vl = pb.voltage_limit[j];
+    const double vl = pb.voltage_limit_V[j];
     if (pb.saturate && !std::isinf(vl) && std::fabs(vj) > vl) {
       vj = std::copysign(vl, vj);
       dv_di[j] = 0.0;

@@ -5,8 +5,8 @@
 namespace bracing {
 
 Vec3 placement_target(const Problem& pb, int k, double m) {
-  const Vec& grid = pb.placement_payload;
-  const std::vector<Vec3>& T = pb.placement_target[k];
+  const Vec& grid = pb.placement_payload_kg;
+  const std::vector<Vec3>& T = pb.placement_target_m[k];
   const Eigen::Index size = grid.size();
   if (size == 1 || m <= grid[0]) return T[0];
   if (m >= grid[size - 1]) return T[size - 1];
@@ -17,10 +17,10 @@ Vec3 placement_target(const Problem& pb, int k, double m) {
 }
 
 Vec3 placement_rate(const Problem& pb, int k, const Vec3& b, double m_hat) {
-  const Vec3 u = (placement_target(pb, k, m_hat) - b) / pb.placement_tau;
+  const Vec3 u = (placement_target(pb, k, m_hat) - b) / pb.placement_time_constant_s;
   const double speed = u.norm();
   if (speed == 0.0) return Vec3::Zero();
-  return u * std::min(1.0, pb.placement_speed / speed);
+  return u * std::min(1.0, pb.placement_speed_mps / speed);
 }
 
 }  // namespace bracing

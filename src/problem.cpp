@@ -26,35 +26,36 @@ void require_positive(const Vec& v, const char* name) {
 
 void Problem::finish() {
   if (n < 1) fail("problem.n: need at least one joint");
-  if (p < 0) fail("problem.brace_fids: negative count");
+  p = static_cast<int>(brace_fids.size());
   require_finite(D, "D");
   require_finite(Km, "Km");
   require_positive(R, "R");
   require_positive(L, "L");
   require_finite(Kv, "Kv");
-  if (current_gain.size() != n) current_gain = Vec::Zero(n);
-  for (Eigen::Index k = 0; k < current_gain.size(); ++k)
-    if (!(current_gain[k] >= 0.0) || !std::isfinite(current_gain[k]))
+  const Vec& Ki = current_loop_gain_V_per_A;
+  for (Eigen::Index k = 0; k < Ki.size(); ++k)
+    if (!(Ki[k] >= 0.0) || !std::isfinite(Ki[k]))
       fail("problem.current_loop_gain_V_per_A: must be finite and >= 0 V/A");
-  current_loop = (current_gain.array() > 0.0).any();
+  current_loop = (Ki.array() > 0.0).any();
   require_finite(offsets, "offsets");
   require_finite(friction_K, "friction_K");
-  require_finite(fn_desired, "fn_desired_N");
+  require_finite(fn_desired_N, "fn_desired_N");
   require_finite(theta0, "theta0");
-  require_finite(sched_t, "payload_schedule_t_s");
-  require_finite(sched_m, "payload_schedule_kg");
-  if (sched_t.size() < 1) fail("problem.payload_schedule_t_s: need at least one entry");
-  for (Eigen::Index k = 1; k < sched_t.size(); ++k)
-    if (sched_t[k] < sched_t[k - 1])
-      fail("problem.payload_schedule_t_s: times must not decrease");
-  for (Eigen::Index k = 0; k < sched_m.size(); ++k)
-    if (sched_m[k] < 0.0) fail("problem.payload_schedule_kg: masses must be >= 0 kg");
+  const Vec &ts = payload_schedule_t_s, &ms = payload_schedule_kg;
+  require_finite(ts, "payload_schedule_t_s");
+  require_finite(ms, "payload_schedule_kg");
+  if (ts.size() < 1) fail("problem.payload_schedule_t_s: need at least one entry");
+  for (Eigen::Index k = 1; k < ts.size(); ++k)
+    if (ts[k] < ts[k - 1]) fail("problem.payload_schedule_t_s: times must not decrease");
+  for (Eigen::Index k = 0; k < ms.size(); ++k)
+    if (ms[k] < 0.0) fail("problem.payload_schedule_kg: masses must be >= 0 kg");
   if (!(rtol > 0.0) || !(atol > 0.0) || !std::isfinite(rtol) || !std::isfinite(atol))
     fail("problem.rtol, problem.atol: must be finite and > 0");
-  if (!(max_step > 0.0)) fail("problem.max_step_s: must be > 0 s");
-  if (!(slip_width > 0.0) || !std::isfinite(slip_width))
+  if (!(max_step_s > 0.0)) fail("problem.max_step_s: must be > 0 s");
+  if (!(slip_width_mps > 0.0) || !std::isfinite(slip_width_mps))
     fail("problem.slip_width_mps: must be finite and > 0 m/s");
-  if (!(alpha >= 0.0) || !(beta >= 0.0) || !std::isfinite(alpha) || !std::isfinite(beta))
+  if (!(baumgarte_alpha >= 0.0) || !(baumgarte_beta >= 0.0) || !std::isfinite(baumgarte_alpha) ||
+      !std::isfinite(baumgarte_beta))
     fail("problem.baumgarte_alpha, baumgarte_beta: must be finite and >= 0 1/s");
   if (!(painleve_ratio > 0.0 && painleve_ratio < 1.0))
     fail("problem.painleve_ratio: must be in (0, 1)");
@@ -63,10 +64,11 @@ void Problem::finish() {
     if (!(t_out[k] > t_out[k - 1]) || !std::isfinite(t_out[k]))
       fail("problem.t_out: times must increase");
   if (estimator) {
-    if (!(observer_gain > 0.0)) fail("problem.observer_gain_per_s: must be > 0 1/s");
-    if (!(estimate_tau > 0.0)) fail("problem.estimate_time_constant_s: must be > 0 s");
-    if (!(estimate_max >= 0.0)) fail("problem.estimate_max_kg: must be >= 0 kg");
-    if (!std::isfinite(estimate_initial)) fail("problem.estimate_initial_kg: must be finite");
+    if (!(observer_gain_per_s > 0.0)) fail("problem.observer_gain_per_s: must be > 0 1/s");
+    if (!(estimate_time_constant_s > 0.0))
+      fail("problem.estimate_time_constant_s: must be > 0 s");
+    if (!(estimate_max_kg >= 0.0)) fail("problem.estimate_max_kg: must be >= 0 kg");
+    if (!std::isfinite(estimate_initial_kg)) fail("problem.estimate_initial_kg: must be finite");
   }
   unit_normals.resize(p);
   P.resize(p);
@@ -84,39 +86,42 @@ void Problem::finish() {
     if (online[k]) online_slot[k] = n_online++;
   }
   if (n_online > 0) {
-    if (placement_payload.size() < 1)
+    if (placement_payload_kg.size() < 1)
       fail("problem.placement_payload_kg: need at least one payload for online braces");
-    for (Eigen::Index k = 1; k < placement_payload.size(); ++k)
-      if (!(placement_payload[k] > placement_payload[k - 1]))
+    for (Eigen::Index k = 1; k < placement_payload_kg.size(); ++k)
+      if (!(placement_payload_kg[k] > placement_payload_kg[k - 1]))
         fail("problem.placement_payload_kg: payloads must increase");
-    if (!(placement_tau > 0.0)) fail("problem.placement_time_constant_s: must be > 0 s");
-    if (!(placement_speed > 0.0)) fail("problem.placement_speed_mps: must be > 0 m/s");
+    if (!(placement_time_constant_s > 0.0))
+      fail("problem.placement_time_constant_s: must be > 0 s");
+    if (!(placement_speed_mps > 0.0)) fail("problem.placement_speed_mps: must be > 0 m/s");
   }
 }
 
 int Problem::schedule_interval(double t) const {
-  const Eigen::Index size = sched_t.size();
-  if (t <= sched_t[0]) return 0;
-  if (t >= sched_t[size - 1]) return static_cast<int>(size);
-  // first k with sched_t[k] > t (numpy searchsorted side="right")
-  const double* begin = sched_t.data();
+  const Vec& ts = payload_schedule_t_s;
+  const Eigen::Index size = ts.size();
+  if (t <= ts[0]) return 0;
+  if (t >= ts[size - 1]) return static_cast<int>(size);
+  // first k with ts[k] > t (numpy searchsorted side="right")
+  const double* begin = ts.data();
   return static_cast<int>(std::upper_bound(begin, begin + size, t) - begin);
 }
 
 double Problem::payload_in(int k, double t) const {
-  const int size = static_cast<int>(sched_t.size());
-  if (k <= 0) return sched_m[0];
-  if (k >= size) return sched_m[size - 1];
-  const double t0 = sched_t[k - 1], t1 = sched_t[k];
-  if (t1 == t0) return sched_m[k];
-  return sched_m[k - 1] + (sched_m[k] - sched_m[k - 1]) * (t - t0) / (t1 - t0);
+  const Vec &ts = payload_schedule_t_s, &ms = payload_schedule_kg;
+  const int size = static_cast<int>(ts.size());
+  if (k <= 0) return ms[0];
+  if (k >= size) return ms[size - 1];
+  const double t0 = ts[k - 1], t1 = ts[k];
+  if (t1 == t0) return ms[k];
+  return ms[k - 1] + (ms[k] - ms[k - 1]) * (t - t0) / (t1 - t0);
 }
 
 std::vector<double> Problem::breakpoints() const {
   const double T = t_out[t_out.size() - 1];
   std::vector<double> out;
-  for (Eigen::Index k = 0; k < sched_t.size(); ++k) {
-    const double tb = sched_t[k];
+  for (Eigen::Index k = 0; k < payload_schedule_t_s.size(); ++k) {
+    const double tb = payload_schedule_t_s[k];
     if (tb > 0.0 && tb < T && (out.empty() || out.back() != tb)) out.push_back(tb);
   }
   return out;

@@ -21,56 +21,70 @@ constexpr double kMinStepS = 1e-10;
 constexpr double kMaxStepsPerS = 20000.0;  //!< the work bound (bracing/problem.py MAX_STEPS_PER_S)
 constexpr double kEventTolS = 1e-9;
 
+//! The fields keep the names of bracing.problem.Problem (units in the names where Python has
+//! them), in its order; src/module.cpp's table fills them from Problem.to_native().
 struct Problem {
-  std::string model_text;             //!< Pinocchio text archive (Model.saveToString)
-  int n = 0;                          //!< joints (velocity dimension)
-  int p = 0;                          //!< brace points
-  std::vector<int> joint_q_index;     //!< (n,) first q coordinate of each degree of freedom
-  std::vector<char> joint_unbounded;  //!< (n,) continuous joint: q = (cos theta, sin theta)
-  int hand_fid = 0, payload_fid = 0;  //!< frame ids
-  std::vector<int> brace_fids;        //!< (p,)
-  Vec sched_t, sched_m;               //!< payload schedule [s], [kg]
-  Vec D, Km, R, L, Kv;                //!< (n,) [N m s/rad], [N m/A], [ohm], [H], [V/(N m)]
-  std::vector<Vec3> normals;          //!< (p,) n_k [-], any length
-  Vec offsets, friction_K;            //!< (p,) d_k [m], K_k [-]
-  double slip_width = 0.005;          //!< w [m/s]
-  double alpha = 0.0, beta = 0.0;     //!< Baumgarte gains [1/s]
-  double painleve_ratio = 1e-3;
-  Vec3 circle_c, circle_u, circle_v;  //!< Eq. 26-27 [m]
-  double omega = 0.0;                 //!< [rad/s]
-  Mat3 hand_Kp, hand_Kd;              //!< [N/m], [N s/m] with the task-axis selection
-  std::vector<Mat3> brace_Kp, brace_Kd;
-  std::vector<Vec3> brace_target;     //!< (p,) b_k (initial b_k when online) [m]
-  Vec fn_desired;                     //!< (p,) f_nd [N]
-  bool weighted_inverse = false, braced = false, free_gravity_compensation = false;
-  bool saturate = false;
-  Vec effort_limit, voltage_limit;    //!< (n,) [N m], [V]
-  Vec current_gain;                   //!< (n,) K_i of a current-controlled drive [V/A]; 0: Eq. 25
-  bool current_loop = false;          //!< derived: any K_i > 0
-  bool lift_off_continue = false;
-  double lift_off_gap = 0.001;        //!< [m]
-  bool estimator = false;
-  double observer_gain = 20.0, estimate_tau = 0.2, estimate_initial = 0.0, estimate_max = 10.0;
-  std::vector<char> online;                       //!< (p,)
-  Vec placement_payload;                          //!< (m,) [kg]
-  std::vector<std::vector<Vec3>> placement_target;  //!< (p, m) [m]
-  double placement_tau = 1.0, placement_speed = 0.05;
-  double rtol = 1e-6, atol = 1e-8, max_step = 0.02;
-  Vec t_out;                          //!< (N,) [s]
-  Vec theta0;                         //!< (n,) [rad]
+  std::string model;                   //!< Pinocchio's text archive (Model.saveToString)
+  int n = 0;                           //!< joints (velocity dimension)
+  std::vector<int> joint_q_index;      //!< (n,) first q coordinate of each degree of freedom
+  std::vector<char> joint_unbounded;   //!< (n,) continuous joint: q = (cos theta, sin theta)
+  int hand_fid = 0;                    //!< frame id of the hand (r_4 of Eq. 24)
+  std::vector<int> brace_fids;         //!< (p,) frame ids of the brace points (r_i of Eq. 3)
+  int payload_fid = 0;                 //!< frame id of the payload point mass
+  Vec payload_schedule_t_s;            //!< (k,) times of the plant payload m(t) [s]
+  Vec payload_schedule_kg;             //!< (k,) m(t) at those times [kg]
+  Vec D, Km, R, L, Kv;                 //!< (n,) [N m s/rad], [N m/A], [ohm], [H], [V/(N m)]
+  std::vector<Vec3> normals;           //!< (p,) n_k [-], any length
+  Vec offsets;                         //!< (p,) d_k [m]
+  Vec friction_K;                      //!< (p,) K_k [-] (Eq. 13)
+  double slip_width_mps = 0.005;       //!< w [m/s] of Eq. 6
+  double baumgarte_alpha = 0.0;        //!< [1/s]
+  double baumgarte_beta = 0.0;         //!< [1/s]
+  double painleve_ratio = 1e-3;        //!< [-]
+  Vec3 circle_center_m, circle_u_m, circle_v_m;  //!< c, rho u, rho v of Eq. 26-27 [m]
+  double circle_omega = 0.0;           //!< w [rad/s]
+  Mat3 hand_Kp, hand_Kd;               //!< [N/m], [N s/m] with the task-axis selection
+  std::vector<Mat3> brace_Kp, brace_Kd;  //!< (p,) [N/m], [N s/m] with the projections
+  std::vector<Vec3> brace_target_m;    //!< (p,) b_k (initial b_k when online) [m]
+  Vec fn_desired_N;                    //!< (p,) f_nd [N] (Eq. 28)
+  bool weighted_inverse = false;       //!< C_q^T M_c^-1 instead of B^+ in Eq. 23
+  bool braced = false;                 //!< every brace point starts in contact
+  bool free_gravity_compensation = false;  //!< Eq. 31 + g(m)
+  bool saturate = false;               //!< clip tau and v at the limits
+  Vec current_loop_gain_V_per_A;       //!< (n,) K_i of a current-controlled drive [V/A]; 0: Eq. 25
+  Vec effort_limit_Nm;                 //!< (n,) [N m] (inf: none)
+  Vec voltage_limit_V;                 //!< (n,) [V] (inf: none)
+  bool lift_off_continue = false;      //!< a lift-off does not stop the run
+  double lift_off_gap_m = 0.001;       //!< release height of a lifted point [m]
+  bool estimator = false;              //!< the controller estimates the payload
+  double observer_gain_per_s = 20.0;   //!< K_O [1/s]
+  double estimate_time_constant_s = 0.2;  //!< tau_m [s]
+  double estimate_initial_kg = 0.0;    //!< m_hat(0) [kg]
+  double estimate_max_kg = 10.0;       //!< m_max [kg]
+  std::vector<char> online;            //!< (p,) brace targets that follow the map
+  Vec placement_payload_kg;            //!< (m,) increasing payload grid of the map [kg]
+  std::vector<std::vector<Vec3>> placement_target_m;  //!< (p, m) brace target per payload [m]
+  double placement_time_constant_s = 1.0;  //!< tau_b [s]
+  double placement_speed_mps = 0.05;   //!< v_max [m/s]
+  double rtol = 1e-6, atol = 1e-8;     //!< integration tolerances
+  double max_step_s = 0.02;            //!< largest step [s]
+  Vec t_out;                           //!< (N,) output times [s], t_out[0] = 0
+  Vec theta0;                          //!< (n,) initial joint angles [rad]
 
   // derived by finish()
-  std::vector<Vec3> unit_normals;     //!< u_k = n_k P_k
-  Vec P;                              //!< (p,) 1/|n_k|
-  std::vector<int> online_slot;       //!< (p,) index among the online braces, -1 when fixed
-  int n_online = 0;
+  int p = 0;                           //!< brace points (len(brace_fids))
+  bool current_loop = false;           //!< any K_i > 0
+  std::vector<Vec3> unit_normals;      //!< (p,) u_k = n_k P_k
+  Vec P;                               //!< (p,) 1/|n_k|
+  std::vector<int> online_slot;        //!< (p,) index among the online braces, -1 when fixed
+  int n_online = 0;                    //!< online braces
 
   //! Checks what the shapes cannot (ranges, monotone times) and fills the derived fields.
   //! Throws std::invalid_argument with a one-line message naming the field.
   void finish();
 
-  //! The schedule interval that holds t: k with sched_t[k-1] <= t < sched_t[k] (0: before the
-  //! first time, size: after the last).
+  //! The schedule interval that holds t: k with payload_schedule_t_s[k-1] <= t <
+  //! payload_schedule_t_s[k] (0: before the first time, size: after the last).
   int schedule_interval(double t) const;
   //! m(t) [kg] by the formula of interval k (an engine segment keeps its interval up to its end,
   //! so a step in m(t) acts at the start of the next segment).

@@ -138,7 +138,7 @@ IntegratorSettings settings_for(const Problem& pb) {
   IntegratorSettings s;
   s.rtol = pb.rtol;
   s.atol = pb.atol;
-  s.max_step = pb.max_step;
+  s.max_step = pb.max_step_s;
   // the work bound of problem.py: MAX_STEPS_PER_S per simulated second, at least 1000
   s.max_steps = std::max(1000L, static_cast<long>(kMaxStepsPerS * pb.t_out[pb.t_out.size() - 1]));
   return s;
