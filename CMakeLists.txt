@@ -75,6 +75,7 @@ message(STATUS "bracing: native core against pinocchio ${pinocchio_VERSION} from
 # take about a minute each); the others see Eigen only and recompile in seconds.
 nanobind_add_module(_native NOMINSIZE
   src/module.cpp
+  src/probes.cpp
   src/problem.cpp
   src/model_io.cpp
   src/rigid_body.cpp

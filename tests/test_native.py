@@ -22,7 +22,7 @@ import pytest
 from scipy.integrate import simpson
 from scipy.optimize import minimize
 
-from bracing.engines import native
+from bracing.engines import native, probes
 from bracing.errors import InvalidParameter
 from bracing.problem import Problem, Samples
 from bracing.result import SimulationResult
@@ -91,12 +91,50 @@ def test_bad_arrays_get_a_one_line_error_naming_the_field() -> None:
         native.run(pb, order=5)
 
 
+# ------------------------------------------------------------------ the binding's table
+def test_the_binding_reads_every_problem_field_and_no_other_key() -> None:
+    """src/module.cpp reads the Problem by one table: one row per dataclass field (no field
+    unread, no row for a key the dataclass lacks), each row's key required by the parse and
+    every other key refused, with one line naming it."""
+    read = [name for name, _ in native.problem_fields()]
+    declared = [f.name for f in dataclasses.fields(Problem)]
+    assert len(read) == len(set(read))
+    assert sorted(set(declared) - set(read)) == [], "fields the binding does not read"
+    assert sorted(set(read) - set(declared)) == [], "keys the Problem does not have"
+    _, pb = _build("fig4_braced", "duration_s=0.1")
+    full = pb.to_native()
+    run = native._native().run
+    for name in read:                          # the parse needs every row of the table ...
+        d = dict(full)
+        del d[name]
+        with pytest.raises(ValueError, match=rf"^problem\.{name}: missing$"):
+            run(d)
+    with pytest.raises(ValueError, match=r"^problem\.brace_width_m: not a field of "
+                                         r"bracing\.problem\.Problem$"):
+        run({**full, "brace_width_m": 0.01})   # ... and takes nothing else
+
+
+@pytest.mark.parametrize("name", ["fig4_braced", "fig4_free", "planar6r_two_braces",
+                                  "pickup_online", "ur5_table_braced"])
+def test_the_binding_shape_rules_hold_for_real_problems(name: str) -> None:
+    """Each row's shape rule (n, p, k, m, N, 3) is the shape Problem.to_native() gives, with the
+    sizes of the module docstring of bracing.problem."""
+    _, pb = _build(name, "duration_s=0.1")
+    sizes = {"n": pb.n, "p": pb.p, "k": len(pb.payload_schedule_t_s),
+             "m": len(pb.placement_payload_kg), "N": len(pb.t_out), "3": 3}
+    d = pb.to_native()
+    for key, rule in native.problem_fields():
+        value = d[key]
+        shape = value.shape if isinstance(value, np.ndarray) else ()
+        assert shape == tuple(sizes[r] for r in rule), key
+
+
 # ------------------------------------------------------------- single right-hand sides
 def _random_states(sim: Simulation, pb: Problem, count: int, seed: int
                    ) -> list[tuple[float, np.ndarray]]:
     rng = np.random.default_rng(seed)
     n = pb.n
-    ny = native.state_size(pb)[1]
+    ny = probes.state_size(pb)[1]
     out = []
     for _ in range(count):
         y = np.zeros(ny)
@@ -138,7 +176,7 @@ def test_rhs_equals_the_python_engines_at_random_states(case: str) -> None:
             if "Painlev" not in str(exc):
                 raise
             continue
-        got = native.rhs(pb, t, y, contact, control)
+        got = probes.rhs(pb, t, y, contact, control)
         f = got["f"]
         scale = np.abs(out).max()
         assert f.shape == out.shape and np.abs(f - out).max() <= 1e-11 * scale, case
@@ -164,15 +202,15 @@ def test_free_law_gravity_compensation_and_saturation() -> None:
     mass in the model, not the engine's formula); saturation clips tau, then v."""
     _, pb = _build("fig4_free", "payload_kg=0.5")
     y = _random_states(None, pb, 1, seed=3)[0][1]   # type: ignore[arg-type]
-    base = native.rhs(pb, 1.0, y, (), ())
-    comp = native.rhs(dataclasses.replace(pb, free_gravity_compensation=True), 1.0, y, (), ())
+    base = probes.rhs(pb, 1.0, y, (), ())
+    comp = probes.rhs(dataclasses.replace(pb, free_gravity_compensation=True), 1.0, y, (), ())
     model = _with_payload(pb.model, pb.payload_fid, 0.5)
     g = pin.computeGeneralizedGravity(model, model.createData(), pb.q_of(y[:pb.n]))
     assert np.abs(comp["v"] - base["v"] - pb.Kv * g).max() < 1e-11 * np.abs(g).max()
     tau = comp["v"] / pb.Kv
     limits = dict(effort_limit_Nm=np.abs(tau) * np.array([0.5, 2.0, 0.5, 2.0]),
                   voltage_limit_V=np.abs(comp["v"]) * np.array([2.0, 0.5, 0.25, 2.0]))
-    sat = native.rhs(dataclasses.replace(pb, free_gravity_compensation=True, saturate=True,
+    sat = probes.rhs(dataclasses.replace(pb, free_gravity_compensation=True, saturate=True,
                                          **limits), 1.0, y, (), ())
     expected = np.clip(pb.Kv * np.clip(tau, -limits["effort_limit_Nm"],
                                        limits["effort_limit_Nm"]),
@@ -189,7 +227,7 @@ def test_estimator_rates_and_the_controllers_payload() -> None:
     pb = dataclasses.replace(pb, estimator=True, observer_gain_per_s=15.0,
                              estimate_time_constant_s=0.3, estimate_max_kg=2.0)
     n = pb.n
-    nd, ny = native.state_size(pb)
+    nd, ny = probes.state_size(pb)
     assert nd == 4 * n + 1
     rng = np.random.default_rng(7)
     y = np.zeros(ny)
@@ -198,7 +236,7 @@ def test_estimator_rates_and_the_controllers_payload() -> None:
     y[2 * n:3 * n] = rng.normal(scale=2.0, size=n)
     y[3 * n:4 * n] = rng.normal(scale=0.3, size=n)   # p_hat
     y[4 * n] = 0.4                                    # m_hat = the plant's payload
-    got = native.rhs(pb, 2.0, y, (0,), (0,))
+    got = probes.rhs(pb, 2.0, y, (0,), (0,))
     q, dq, cur, p_hat = pb.q_of(y[:n]), y[n:2 * n], y[2 * n:3 * n], y[3 * n:4 * n]
     model, data = pb.model, pb.model.createData()
     M0 = pin.crba(model, data, q)
@@ -222,12 +260,12 @@ def test_estimator_rates_and_the_controllers_payload() -> None:
     f = got["f"]
     assert np.abs(f[3 * n:4 * n] - dp_hat).max() < 1e-10 * np.abs(dp_hat).max()
     assert abs(f[4 * n] - dm_hat) < 1e-10 * (1.0 + abs(dm_hat))
-    plain = native.rhs(dataclasses.replace(pb, estimator=False), 2.0,
+    plain = probes.rhs(dataclasses.replace(pb, estimator=False), 2.0,
                        np.r_[y[:3 * n], y[4 * n + 1:]], (0,), (0,))
     assert np.abs(got["v"] - plain["v"]).max() < 1e-12 * np.abs(plain["v"]).max()
     assert np.abs(got["f"][:3 * n] - plain["f"][:3 * n]).max() < 1e-12 * np.abs(plain["f"]).max()
     y[4 * n] = 1.0
-    other = native.rhs(pb, 2.0, y, (0,), (0,))
+    other = probes.rhs(pb, 2.0, y, (0,), (0,))
     assert np.abs(other["v"] - plain["v"]).max() > 1e-3
     assert np.array_equal(other["f"][n:2 * n], got["f"][n:2 * n])   # the plant does not change
 
@@ -242,7 +280,7 @@ def test_online_placement_rate() -> None:
                              placement_target_m=targets[None], placement_time_constant_s=0.5,
                              placement_speed_mps=0.05)
     n = pb.n
-    nd, ny = native.state_size(pb)
+    nd, ny = probes.state_size(pb)
     assert nd == 3 * n + 3
     for b_off, expect_clipped in ((np.array([0.0, 0.05, 0.0]), True),
                                   (np.array([0.0, -0.12, 0.0]), False)):
@@ -250,7 +288,7 @@ def test_online_placement_rate() -> None:
         y[:n] = pb.theta0
         b = pb.brace_target_m[0] + b_off
         y[3 * n:3 * n + 3] = b
-        got = native.rhs(pb, 1.0, y, (0,), (0,))
+        got = probes.rhs(pb, 1.0, y, (0,), (0,))
         T = targets[1] + (0.5 - 0.4) / (1.0 - 0.4) * (targets[2] - targets[1])
         u = (T - b) / 0.5
         bdot = u * min(1.0, 0.05 / np.linalg.norm(u))
@@ -264,10 +302,10 @@ def test_payload_schedule() -> None:
     _, pb = _build("fig4_braced", "duration_s=3", "payload_kg=0.0")
     pb = dataclasses.replace(pb, payload_schedule_t_s=np.array([0.5, 1.5, 1.5, 2.5]),
                              payload_schedule_kg=np.array([0.0, 0.8, 0.2, 0.6]))
-    y = np.zeros(native.state_size(pb)[1])
+    y = np.zeros(probes.state_size(pb)[1])
     y[:pb.n] = pb.theta0
     for t in (0.0, 0.5, 1.0, 1.49, 1.5, 2.0, 2.7):
-        assert native.rhs(pb, t, y, (0,), (0,))["m_plant"] == pytest.approx(pb.payload_at(t),
+        assert probes.rhs(pb, t, y, (0,), (0,))["m_plant"] == pytest.approx(pb.payload_at(t),
                                                                               abs=1e-14)
     s = native.run(pb)
     assert s.stop_reason is None
@@ -302,8 +340,8 @@ def test_continuous_joint_gives_the_same_dynamics() -> None:
     cont, ref = problem(cont_xml, True), problem(xml, False)
     assert cont.model.nq == pb.n + 1 and ref.model.nq == pb.n
     for t, y in _random_states(sim, pb, 3, seed=11):
-        a = native.rhs(cont, t, y, (0,), (0,))["f"]
-        b = native.rhs(ref, t, y, (0,), (0,))["f"]
+        a = probes.rhs(cont, t, y, (0,), (0,))["f"]
+        b = probes.rhs(ref, t, y, (0,), (0,))["f"]
         assert np.abs(a - b).max() < 1e-11 * np.abs(b).max()
 
 
@@ -453,7 +491,7 @@ def test_plastic_impact_minimises_the_kinetic_energy_distance() -> None:
     model = _with_payload(pb.model, pb.payload_fid, 0.3)
     data = model.createData()
     rng = np.random.default_rng(5)
-    y = np.zeros(native.state_size(pb)[1])
+    y = np.zeros(probes.state_size(pb)[1])
     y[:n] = pb.theta0 + rng.normal(scale=0.05, size=n)
     q = pb.q_of(y[:n])
     Cq = np.array([pb.normals[k] @ pin.computeFrameJacobian(model, data, q, int(fid), LWA)[:3]
@@ -463,7 +501,7 @@ def test_plastic_impact_minimises_the_kinetic_energy_distance() -> None:
         rng.normal(size=n)
     y[n:2 * n] = dq
     assert np.all(Cq @ dq < 0)
-    after = native.impact(pb, 1.0, y, (0, 1))[n:2 * n]
+    after = probes.impact(pb, 1.0, y, (0, 1))[n:2 * n]
     M = pin.crba(model, data, q)
     assert np.abs(Cq @ after).max() < 1e-12
     Minv_CqT = np.linalg.solve(M, Cq.T)
@@ -477,7 +515,7 @@ def test_plastic_impact_minimises_the_kinetic_energy_distance() -> None:
     # one point separating: its normal speed stays, the other's approach speed goes to 0
     y2 = y.copy()
     y2[n:2 * n] = -np.linalg.pinv(Cq) @ np.array([0.3, -0.2])
-    after2 = native.impact(pb, 1.0, y2, (0, 1))[n:2 * n]
+    after2 = probes.impact(pb, 1.0, y2, (0, 1))[n:2 * n]
     assert Cq[0] @ after2 == pytest.approx(0.0, abs=1e-12)
     assert Cq[1] @ after2 == pytest.approx(0.2, rel=1e-10)
 
@@ -567,7 +605,7 @@ def test_analytic_current_columns_equal_finite_differences(args: tuple[str, ...]
     n = pb.n
     sets = tuple(range(pb.p)) if sim.braced else ()
     for t, y in _random_states(sim, pb, 3, seed=2):
-        J = native.jacobian(pb, t, y, sets, sets)
+        J = probes.jacobian(pb, t, y, sets, sets)
         fd, cur = J["fd"][:, 2 * n:3 * n], J["current"]
         assert cur.shape == fd.shape
         assert np.abs(cur - fd).max() < 1e-5 * np.abs(fd).max()   # the FD roundoff
@@ -584,7 +622,7 @@ def test_current_controlled_drive_equals_the_python_engine() -> None:
         loop = sim.closed_loop()
         for t, y in _random_states(sim, pb, 4, seed=9):
             out, _, v_ref = loop.derivative(t, y, sets, sets)
-            got = native.rhs(pb, t, y, sets, sets)
+            got = probes.rhs(pb, t, y, sets, sets)
             assert np.abs(got["f"] - out).max() <= 1e-11 * np.abs(out).max()
             assert np.abs(got["v"] - v_ref).max() <= 1e-11 * (1.0 + np.abs(v_ref).max())
     sim, pb = _build("fig4_braced", CURRENT_LOOP, "duration_s=3")

@@ -1,6 +1,6 @@
 """The native core's integrator alone, on problems with known solutions (no robot).
 
-``bracing.engines.native.ode_test`` runs the C++ Rosenbrock integrator on
+``bracing.engines.probes.ode_test`` runs the C++ Rosenbrock integrator on
 y' = A y + u cos(w t) with the explicit quadrature q' = |y|^2, the shape of the simulation's
 state (stiff dynamic states with a Jacobian, energy integrals without). The exact solution comes
 from the matrix exponential of the augmented linear system, the exact quadrature from scipy's
@@ -14,7 +14,7 @@ import pytest
 from scipy.integrate import quad
 from scipy.linalg import expm
 
-from bracing.engines import native
+from bracing.engines import native, probes
 
 pytestmark = pytest.mark.skipif(not native.available(), reason=native.unavailable_reason())
 
@@ -47,7 +47,7 @@ def _fixed_step_errors(method: str, jac: str, steps: list[float], T: float = 2.0
     q_ex = _exact_q(A_SMOOTH, U_SMOOTH, 1.3, y0, T)
     errs = []
     for h in steps:   # a fixed step: max_step = h, a tolerance that accepts every step
-        out = native.ode_test(A_SMOOTH, U_SMOOTH, 1.3, y0, np.array([0.0, T]), method=method,
+        out = probes.ode_test(A_SMOOTH, U_SMOOTH, 1.3, y0, np.array([0.0, T]), method=method,
                               jac=jac, jac_scale=0.5, rtol=1e10, atol=1e10, max_step=h)
         assert out["steps"] == round(T / h) and out["rejected"] == 0
         y = out["y"][-1]
@@ -88,7 +88,7 @@ def test_stiff_linear_problem_is_solved_with_few_steps() -> None:
     y0 = np.array([1.0, -1.0, 0.5])
     T = 4.0
     t_out = np.linspace(0.0, T, 81)
-    out = native.ode_test(A, u, 2.0, y0, t_out, method="rodas4", jac="fd", rtol=1e-7,
+    out = probes.ode_test(A, u, 2.0, y0, t_out, method="rodas4", jac="fd", rtol=1e-7,
                           atol=1e-9)
     exact = np.array([_exact(A, u, 2.0, y0, t) for t in t_out])
     err = np.abs(out["y"][:, :3] - exact).max()

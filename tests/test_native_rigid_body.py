@@ -20,7 +20,7 @@ import pinocchio as pin
 import pytest
 
 from bracing.arms import carriage_arm_urdf, planar_arm_urdf
-from bracing.engines import native, python
+from bracing.engines import native, probes, python
 from bracing.problem import Problem
 from bracing.scenario import load_scenario
 from bracing.simulation import Simulation
@@ -60,7 +60,7 @@ def test_body_terms_equal_pinocchios_algorithms(name: str, tmp_path: Path) -> No
         theta = pb.theta0 + rng.normal(scale=0.5, size=pb.n)
         q = pb.q_of(theta)
         v = rng.normal(scale=2.0, size=pb.n)
-        got = native._native().body_terms(pb.to_native(), q, v)
+        got = probes.body_terms(pb, q, v)
         M = pin.crba(model, data, q)
         nle = pin.nonLinearEffects(model, data, q, v)
         g = pin.computeGeneralizedGravity(model, data, q)

@@ -5,16 +5,17 @@
 
 Runs: fig4 braced and free; lift-off with "continue" and with "stop"; a Painleve stop; two
 braces; the UR5 (a spatial arm, weighted inverse); the Panda (locked joints); the online brace
-with the estimator and a payload step; saturation at voltage limits; the free law with gravity
-compensation; the debug entry points (rhs, jacobian, impact); a bad input that the core
-refuses. Prints one line per case.
+with the estimator and a payload step; saturation at voltage limits, with a current loop; the
+free law with gravity compensation; every debug entry point of bracing._native.probes (rhs,
+jacobian, impact, body_terms, ode_test); a bad input that the core refuses and a dict with a key
+the binding's table does not know. Prints one line per case.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from bracing.engines import native
+from bracing.engines import native, probes
 from bracing.errors import BracingError
 from bracing.scenario import load_scenario
 from bracing.simulation import Simulation
@@ -30,7 +31,10 @@ CASES: list[tuple[str, list[str]]] = [
     ("panda_table_braced", ["duration_s=0.3"]),
     ("pickup_online", ["duration_s=10.5"]),
     ("fig4_braced", ["duration_s=0.5", "limits=saturate", "motor.voltage_limit_V=2.0"]),
+    ("fig4_braced", ["duration_s=0.5", "limits=saturate", "motor.voltage_limit_V=8.0",
+                     "motor.current_loop_gain_V_per_A=2.0"]),
     ("fig16_base", ["braces.0.initial_m=[0.2,0.0]", "braces.0.target_m=[0.2,0.0]",
+                    "target.center_m=[0.8,0.5]", "hand.initial_m=[0.8,0.5]",
                     "payload_kg=1.0"]),   # the sweep point that stops with Painleve
 ]
 
@@ -46,18 +50,24 @@ def main() -> None:
         print(f"{name} {sets}: {s.steps} steps, stop {s.stop_reason}, "
               f"E {float(np.sum(s.energy_in[-1])):.6g} J")
     pb = Simulation(load_scenario("fig4_braced", ["duration_s=0.1"])).problem()
-    _, ny = native.state_size(pb)
+    _, ny = probes.state_size(pb)
     y = np.zeros(ny)
     y[: pb.n] = pb.theta0
-    out = native.rhs(pb, 0.0, y, [0], [0])
-    jac = native.jacobian(pb, 0.0, y, [0], [0])
-    after = native.impact(pb, 0.0, y, [0])
+    out = probes.rhs(pb, 0.0, y, [0], [0])
+    jac = probes.jacobian(pb, 0.0, y, [0], [0])
+    after = probes.impact(pb, 0.0, y, [0])
+    body = probes.body_terms(pb, pb.q_of(pb.theta0), np.ones(pb.n))
+    ode = probes.ode_test(-np.eye(2), np.ones(2), 1.0, np.ones(2), np.linspace(0.0, 1.0, 5))
     print(f"debug entry points: |f| {np.linalg.norm(out['f']):.4g}, J {jac['fd'].shape}, "
-          f"impact {after.shape}")
+          f"impact {after.shape}, M {body['M'].shape}, ode_test {ode['steps']} steps")
     try:
-        native.rhs(pb, 0.0, np.zeros(3), [0], [0])
+        probes.rhs(pb, 0.0, np.zeros(3), [0], [0])
     except BracingError as exc:
         print(f"bad input refused: {exc}")
+    try:
+        native._native().run({**pb.to_native(), "unknown": 1})
+    except ValueError as exc:
+        print(f"unknown key refused: {exc}")
 
 
 if __name__ == "__main__":

@@ -8,19 +8,19 @@ dense output, the energy quadratures and every contact event. It fills every fie
 :class:`~bracing.problem.Samples`.
 
 ``available()`` is False when the extension was not built (no C++ compiler at install) or cannot
-be loaded; ``unavailable_reason()`` says why. The debug entry points (:func:`rhs`,
-:func:`jacobian`, :func:`impact`, :func:`ode_test`) serve the tests.
+be loaded; ``unavailable_reason()`` says why. This module is the Python side of the binding
+``src/module.cpp``: :func:`run` and :func:`problem_fields` (the binding's table of the
+:class:`~bracing.problem.Problem` fields). The debug entry points that serve the tests are in
+:mod:`bracing.engines.probes`.
 """
 
 from __future__ import annotations
 
 import functools
 import importlib
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from types import ModuleType
 from typing import Any
-
-import numpy as np
 
 from bracing.errors import InvalidParameter
 from bracing.problem import Problem, Samples
@@ -101,46 +101,8 @@ def run(problem: Problem, progress: Callable[[float], None] | None = None,
         engine="native", wall_time_s=float(out["wall_time_s"]))
 
 
-def state_size(problem: Problem) -> tuple[int, int]:
-    """(dynamic states nd, all states ny) of the native state vector (see src/system.hpp)."""
-    n = problem.n
-    nd = 3 * n + (n + 1 if problem.estimator else 0) + 3 * int(np.count_nonzero(problem.online))
-    return nd, nd + n + 4
-
-
-def rhs(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int],
-        control: Sequence[int]) -> dict[str, Any]:
-    """One evaluation of dy/dt at (t [s], y) with the brace points ``contact`` in contact and
-    ``control`` braced by the controller (no stop checks): f, fn (p,), v, gap, a_min, r_min,
-    m_plant, m_hat, hand, hand_d, nd."""
-    return dict(_call(_native().rhs, problem.to_native(), float(t),
-                      np.ascontiguousarray(y, dtype=float), list(contact), list(control)))
-
-
-def jacobian(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int],
-             control: Sequence[int]) -> dict[str, np.ndarray]:
-    """The Jacobian the integrator uses: "fd", (ny, nd) by finite differences in every dynamic
-    state, and "current", (ny, n) the analytic columns of the currents that replace the
-    finite differences at a step's end."""
-    return dict(_call(_native().jacobian, problem.to_native(), float(t),
-                      np.ascontiguousarray(y, dtype=float), list(contact), list(control)))
-
-
-def impact(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int]) -> np.ndarray:
-    """The state after the plastic impact over ``contact`` (theta_dot replaced)."""
-    return np.asarray(_call(_native().impact, problem.to_native(), float(t),
-                            np.ascontiguousarray(y, dtype=float), list(contact)))
-
-
-def ode_test(A: np.ndarray, u: np.ndarray, w: float, y0: np.ndarray, t_out: np.ndarray, *,
-             method: str = "rodas4", jac: str = "exact", jac_scale: float = 1.0,
-             rtol: float = 1e-6, atol: float = 1e-8, max_step: float = np.inf,
-             jacobian_age: int = 1) -> dict[str, Any]:
-    """The integrator alone on y' = A y + u cos(w t) with the quadrature q' = |y|^2 (explicit
-    stages): samples (len(t_out), m + 1) and counters. ``jac``: "exact" (A), "scaled"
-    (jac_scale A), "zero" or "fd"; a fixed step h is max_step = h with a huge rtol."""
-    return dict(_call(_native().ode_test, np.ascontiguousarray(A, dtype=float),
-                      np.ascontiguousarray(u, dtype=float), float(w),
-                      np.ascontiguousarray(y0, dtype=float), np.ascontiguousarray(t_out, float),
-                      method, jac, float(jac_scale), float(rtol), float(atol), float(max_step),
-                      int(jacobian_age)))
+def problem_fields() -> list[tuple[str, tuple[str, ...]]]:
+    """The fields the core's binding reads from :meth:`Problem.to_native`, in its order, each
+    with its shape rule (() for a scalar; "n", "p", "k", "m", "N" the sizes of the module
+    docstring of :mod:`bracing.problem`, "3" a fixed size): the table of src/module.cpp."""
+    return [(name, tuple(shape)) for name, shape in _native().problem_fields()]

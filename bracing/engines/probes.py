@@ -1,0 +1,76 @@
+"""The native core's debug entry points (``bracing._native.probes``, ``src/probes.cpp``): one
+right-hand side of the closed loop, its Jacobian, the plastic impact, the rigid-body terms and the
+integrator alone on a linear test ODE. They serve the tests (tests/test_native*.py) and
+tools/memcheck_native.py; a run goes through :func:`bracing.engines.native.run` only.
+
+Each takes a :class:`~bracing.problem.Problem` (parsed by the same table as a run) and raises
+:class:`~bracing.errors.InvalidParameter` with the core's one-line message on bad input.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from bracing.engines.native import _call, _native
+from bracing.problem import Problem
+
+
+def _probes() -> Any:
+    return _native().probes
+
+
+def state_size(problem: Problem) -> tuple[int, int]:
+    """(dynamic states nd, all states ny) of the native state vector (see src/closed_loop.hpp)."""
+    n = problem.n
+    nd = 3 * n + (n + 1 if problem.estimator else 0) + 3 * int(np.count_nonzero(problem.online))
+    return nd, nd + n + 4
+
+
+def rhs(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int],
+        control: Sequence[int]) -> dict[str, Any]:
+    """One evaluation of dy/dt at (t [s], y) with the brace points ``contact`` in contact and
+    ``control`` braced by the controller (no stop checks): f, fn (p,), v, gap, a_min, r_min,
+    m_plant, m_hat, hand, hand_d, nd."""
+    return dict(_call(_probes().rhs, problem.to_native(), float(t),
+                      np.ascontiguousarray(y, dtype=float), list(contact), list(control)))
+
+
+def jacobian(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int],
+             control: Sequence[int]) -> dict[str, np.ndarray]:
+    """The Jacobian the integrator uses: "fd", (ny, nd) by finite differences in every dynamic
+    state, and "current", (ny, n) the analytic columns of the currents that replace the
+    finite differences at a step's end."""
+    return dict(_call(_probes().jacobian, problem.to_native(), float(t),
+                      np.ascontiguousarray(y, dtype=float), list(contact), list(control)))
+
+
+def impact(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int]) -> np.ndarray:
+    """The state after the plastic impact over ``contact`` (theta_dot replaced)."""
+    return np.asarray(_call(_probes().impact, problem.to_native(), float(t),
+                            np.ascontiguousarray(y, dtype=float), list(contact)))
+
+
+def body_terms(problem: Problem, q: np.ndarray, dtheta: np.ndarray) -> dict[str, Any]:
+    """The core's rigid-body terms at Pinocchio's q (nq,) and theta_dot (n,) [rad/s] for the
+    payload-0 arm: M (M + J_m), nle (h + g), g, and r, J, a0 (position [m], linear world
+    Jacobian, classical drift [m/s^2]) of the hand, the payload point and each brace point."""
+    return dict(_call(_probes().body_terms, problem.to_native(),
+                      np.ascontiguousarray(q, dtype=float),
+                      np.ascontiguousarray(dtheta, dtype=float)))
+
+
+def ode_test(A: np.ndarray, u: np.ndarray, w: float, y0: np.ndarray, t_out: np.ndarray, *,
+             method: str = "rodas4", jac: str = "exact", jac_scale: float = 1.0,
+             rtol: float = 1e-6, atol: float = 1e-8, max_step: float = np.inf,
+             jacobian_age: int = 1) -> dict[str, Any]:
+    """The integrator alone on y' = A y + u cos(w t) with the quadrature q' = |y|^2 (explicit
+    stages): samples (len(t_out), m + 1) and counters. ``jac``: "exact" (A), "scaled"
+    (jac_scale A), "zero" or "fd"; a fixed step h is max_step = h with a huge rtol."""
+    return dict(_call(_probes().ode_test, np.ascontiguousarray(A, dtype=float),
+                      np.ascontiguousarray(u, dtype=float), float(w),
+                      np.ascontiguousarray(y0, dtype=float), np.ascontiguousarray(t_out, float),
+                      method, jac, float(jac_scale), float(rtol), float(atol), float(max_step),
+                      int(jacobian_age)))
