@@ -1,6 +1,9 @@
-"""Controllers of the paper: the bracing controller (Eq. 23-25), the free-arm Jacobian-transpose
+"""Controllers of the paper: the bracing controller (Eq. 23-24), the free-arm Jacobian-transpose
 controller (Eq. 31, optionally with gravity compensation), the circular hand target (Eq. 26-27)
-and the actuator saturation."""
+and the actuator saturation; the Python twin of ``src/control.cpp`` (``circle_target``,
+``hand_torque``, ``add_brace_torque``, ``bracing_torque``, ``saturate_torque``). The voltage the
+command becomes (Eq. 25) is :class:`bracing.motor.VoltageLaw` in the closed loop; the
+``voltage`` methods here are that law without a current loop, for a controller on its own."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The payload estimator of the online bracing controller: a generalised-momentum observer.
+"""The payload estimator of the online bracing controller: a generalised-momentum observer (the
+Python twin of ``src/estimator.cpp``, ``observer_rates``).
 
 The controller is not told the payload. It sees its currents i (so tau_m = K_m i), its joint
 states (theta, theta_dot) and the contact torque tau_c = (J_c^T - J_t^T K) f_n of the brace

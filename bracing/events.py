@@ -1,5 +1,6 @@
 """The unilateral brace contact during a run of the Python engine: lift-off, release and
-touch-down events (the rules are in :mod:`bracing.problem`).
+touch-down events (the rules are in :mod:`bracing.problem`; the Python twin of
+``src/events.cpp``, whose integration between events is ``advance`` in ``src/simulate.cpp``).
 
 A brace point in contact pushes on its surface with f_n >= 0 (Eq. 1). When f_n would fall below
 0 N the point lifts off and the arm moves on with the points still in contact (Eq. 20-22). The

@@ -1,7 +1,8 @@
 """Our own explicit integrator: Dormand-Prince 5(4) with adaptive steps and its 4th-order dense
 output (Hairer, Norsett, Wanner, Solving ODEs I, Sec. II.6) at the output times, so the output
-grid does not constrain the step size. It is the Python engine's integrator (the C++ core has
-its own).
+grid does not constrain the step size. It is the Python engine's integrator; ``src/integrate.cpp``
+is the C++ core's, another method on purpose (RODAS4, a linearly implicit Rosenbrock method with
+an exact Jacobian, see docs/native.md), so the two engines share no arithmetic.
 
 The right-hand side may raise any exception to stop the run; the integrator returns what it had
 reached. A step size that collapses below ``min_step`` is reported as divergence.

@@ -1,4 +1,7 @@
-"""DC motors and reducers at every joint (Eq. 20-21 of the paper, parameters of Sec. 4.1).
+"""DC motors and reducers at every joint (Eq. 20-21 of the paper, parameters of Sec. 4.1) and the
+voltage law that turns a torque command into the motor voltage (Eq. 25, or a current-controlled
+drive); the Python twin of ``src/motor.cpp`` (``motor_torque``, ``current_rate``,
+``voltage_law``).
 
 The paper gives motor-side constants (torque constant K_t, rotor inertia I_m, reducer viscosity
 d_m) and a reduction ratio k, but not where k enters. The defaults reflect the motor through the

@@ -1,5 +1,6 @@
 """Online brace placement: the brace target follows the energy-optimal position for the payload
-the controller believes it carries (the paper's future work, Sec. 5).
+the controller believes it carries (the paper's future work, Sec. 5); the Python twin of
+``src/placement.cpp`` (``placement_target``, ``placement_rate``).
 
 The map T(m) gives the optimal brace target for a payload m [kg] (from an optimal-brace map,
 interpolated at the run's circle centre): linear between its payload samples, clamped outside.

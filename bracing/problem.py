@@ -4,7 +4,9 @@ A :class:`Problem` is built from a scenario by :class:`bracing.simulation.Simula
 by an engine: ``bracing.engines.python`` (the readable numpy reference) or
 ``bracing.engines.native`` (the C++ core on Pinocchio's C++ API). Both engines implement
 exactly the equations below and return :class:`Samples`. Nothing in this module computes
-physics; it is the contract.
+physics; it is the contract. The two engines mirror each other file by file (``src/X.cpp`` and
+``bracing/X.py`` hold the same equations, the table at the top of docs/native.md), and the C++
+``Problem`` (``src/problem.hpp``) keeps the field names below, units included.
 
 Shapes: n joints (velocity dimension nv), nq configuration coordinates, p brace points, N output
 samples. Frames are Pinocchio frame ids of ``model``. Vectors are world-frame (z up).
@@ -160,6 +162,8 @@ MIN_STEP_S = 1e-10
 EVENT_TOL_S = 1e-9
 #: width [kg] of the payload estimate's smooth clip into [0, m_max]
 ESTIMATE_SMOOTHING_KG = 0.01
+#: the most integration steps (accepted + rejected) per simulated second, at least 1000 in all
+MAX_STEPS_PER_S = 20_000
 
 
 def smooth_clip(x: float, upper: float, eps: float = ESTIMATE_SMOOTHING_KG) -> float:
@@ -167,8 +171,6 @@ def smooth_clip(x: float, upper: float, eps: float = ESTIMATE_SMOOTHING_KG) -> f
     lo = 0.5 * (x + (x * x + eps * eps) ** 0.5)
     gap = upper - lo
     return upper - 0.5 * (gap + (gap * gap + eps * eps) ** 0.5)
-#: the most integration steps (accepted + rejected) per simulated second, at least 1000 in all
-MAX_STEPS_PER_S = 20_000
 
 
 def step_budget(duration_s: float) -> int:
@@ -391,9 +393,3 @@ class Samples:
 
 #: an engine: ``run(problem, progress) -> Samples``; progress(t [s]) may be called as it goes
 Engine = Callable[[Problem, Callable[[float], None] | None], Samples]
-
-
-def problem_from_simulation(sim: Any) -> Problem:
-    """The :class:`Problem` of a :class:`bracing.simulation.Simulation` (kept for callers of the
-    first version of this module; the simulation builds it: ``sim.problem()``)."""
-    return sim.problem()

@@ -38,11 +38,12 @@ void constraint_terms(const Problem& pb, const BodyTerms& body, const Vec& dthet
 struct ForceRelation {
   std::vector<int> set;  //!< the points, in order
   Mat Cq;                //!< (s, n)
-  Mat BT;                //!< (n, s) B^T = M^-1 Cq^T
+  Mat BT;                //!< (n, s) B^T = M^-1 Cq^T (Eq. 16)
   Mat Mc;                //!< (s, s) M_c = Cq M^-1 Cq^T (Eq. 15)
   Mat BBt;               //!< (s, s) B B^T (the Moore-Penrose inverse of Eq. 23)
   Mat A;                 //!< (s, s) A = M_c P - B J_t^T K (Eq. 19)
   Mat WT;                //!< (n, s) J_c^T - J_t^T K: the columns Cq_k^T P_k - J_k^T s_k K_k
+                         //!< (Eq. 5-8, 13)
   Vec a;                 //!< (s,) a = B bias - drift_total (Eq. 17)
   int size() const { return static_cast<int>(set.size()); }
   //! LU factors of A, M_c, B B^T for s > 1 (M_c's and B B^T's with the configuration part)

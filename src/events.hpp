@@ -1,8 +1,8 @@
-// The unilateral brace contact during a run (bracing/problem.py, "Contact events"): lift-off,
-// release and touch-down with a plastic impact. After every accepted step the event functions
-// are evaluated; an event is located inside the step to 1e-9 s (Illinois regula falsi, each
-// trial state integrated from the step's start), the sets switch, and the rest of the step is
-// integrated again with its output samples recorded again.
+// The unilateral brace contact during a run (bracing/problem.py, "Contact events"; the Python
+// twin is bracing/events.py): lift-off, release and touch-down with a plastic impact. After
+// every accepted step the event functions are evaluated; an event is located inside the step to
+// 1e-9 s (Illinois regula falsi, each trial state integrated from the step's start), the sets
+// switch, and the rest of the step is integrated again with its output samples recorded again.
 #pragma once
 
 #include <string>

@@ -1,8 +1,10 @@
-// A linearly implicit integrator for the mildly stiff closed loop: the Rosenbrock-W methods
-// ROS34PW2 / ROS34PW3 of Rang & Angermann (BIT 45, 2005, 761-787), with an embedded error
-// estimate, adaptive steps, a Jacobian of the dynamic states that is reused over steps while it
-// stays good (a W-method keeps its order with any approximation of it), and cubic Hermite dense
-// output from the step-end derivatives (the next step's first stage).
+// A linearly implicit integrator for the mildly stiff closed loop (the Python engine integrates
+// with its own Dormand-Prince, bracing/integrate.py, on purpose another method): RODAS4 (the
+// default, an exact Jacobian every step), ROS4, and the Rosenbrock-W methods ROS34PW2 / ROS34PW3
+// of Rang & Angermann (BIT 45, 2005, 761-787), whose Jacobian may be reused over steps (a W-method
+// keeps its order with any approximation of it); each with an embedded error estimate, adaptive
+// steps and cubic Hermite dense output from the step-end derivatives (the next step's first
+// stage).
 //
 // Stage equations in the transformed form of Hairer & Wanner (Solving ODEs II, IV.7, (7.25)):
 //   (I / (h gamma) - J) u_i = f(t + alpha_i h, y + sum_j a_ij u_j) + sum_j (c_ij / h) u_j,

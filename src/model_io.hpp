@@ -1,5 +1,6 @@
-// Loading the Pinocchio model from its text archive (the Boost serialization headers are heavy:
-// they stay in model_io.cpp).
+// Loading the Pinocchio model from its text archive, which bracing/problem.py's
+// Problem.to_native() writes (Model.saveToString); the Boost serialization headers are heavy,
+// they stay in model_io.cpp. (The Python engine holds the pin.Model itself.)
 #pragma once
 
 #include <string>

@@ -1,6 +1,7 @@
-// The rigid-body terms of the arm from Pinocchio's C++ API (Eq. 20 without the payload):
-// M + J_m, h + g, g, C^T theta_dot, and the point kinematics (position, linear LWA Jacobian,
-// classical drift) of the hand, the payload point and the brace points. The only header that
+// The rigid-body terms of the arm from Pinocchio's C++ API (Eq. 20 without the payload; the Python
+// twin is bracing/rigid_body.py, on Pinocchio's own algorithms): M + J_m, h + g, g,
+// C^T theta_dot, and the point kinematics (position, linear LWA Jacobian, classical drift) of the
+// hand, the payload point and the brace points. The only header that
 // stands for Pinocchio; its two translation units (rigid_body.cpp, model_io.cpp) are the only ones
 // that include Pinocchio's headers.
 //
@@ -24,9 +25,10 @@ namespace bracing {
 
 //! A frame's point kinematics at one state, world frame.
 struct PointTerms {
-  Vec3 r = Vec3::Zero();   //!< position [m]
-  Mat3X J;                 //!< linear LOCAL_WORLD_ALIGNED Jacobian (3, n) [m/rad]
+  Vec3 r = Vec3::Zero();   //!< position [m] (Eq. 3)
+  Mat3X J;                 //!< linear LOCAL_WORLD_ALIGNED Jacobian (3, n) [m/rad] (Eq. 4)
   Vec3 a0 = Vec3::Zero();  //!< classical acceleration at theta_ddot = 0, J_dot theta_dot [m/s^2]
+                           //!< (the drift of Eq. 12)
 };
 
 //! Pinocchio's terms at one state for the arm without its payload.
