@@ -1,5 +1,6 @@
 """The unilateral brace contact during a run of the Python engine: lift-off, release and
-touch-down events (the rules are in :mod:`bracing.problem`).
+touch-down events (the rules are in :mod:`bracing.problem`; the Python twin of
+``src/events.cpp``, whose integration between events is ``advance`` in ``src/simulate.cpp``).
 
 A brace point in contact pushes on its surface with f_n >= 0 (Eq. 1). When f_n would fall below
 0 N the point lifts off and the arm moves on with the points still in contact (Eq. 20-22). The
@@ -24,7 +25,7 @@ from bracing.integrate import IntegratorStats, dopri5
 from bracing.problem import EVENT_TOL_S, MIN_STEP_S, TOUCH_GAP_M, step_budget
 
 if TYPE_CHECKING:
-    from bracing.engines.python import ClosedLoop
+    from bracing.closed_loop import ClosedLoop
 
 Points = tuple[int, ...]
 
@@ -127,7 +128,7 @@ class ContactEvents:
     def on_step(self, t: float, y: np.ndarray) -> np.ndarray | None:
         """After an accepted step ending at (t [s], y): handle the events inside it, in turn.
 
-        Returns the state at t re-integrated after the events (an impact changes dq), or None
+        Returns the state at t re-integrated after the events (an impact changes dtheta), or None
         when the step holds none. Raises :class:`LiftOffStop` at a lift-off with
         ``lift_off = "stop"``.
         """

@@ -1,5 +1,6 @@
 """Online brace placement: the brace target follows the energy-optimal position for the payload
-the controller believes it carries (the paper's future work, Sec. 5).
+the controller believes it carries (the paper's future work, Sec. 5); the Python twin of
+``src/placement.cpp`` (``placement_target``, ``placement_rate``).
 
 The map T(m) gives the optimal brace target for a payload m [kg] (from an optimal-brace map,
 interpolated at the run's circle centre): linear between its payload samples, clamped outside.
@@ -59,7 +60,7 @@ class PlacementMap:
         return slope * (x - m[j]) + T[j]
 
 
-def target_rate(b: np.ndarray, goal: np.ndarray, time_constant_s: float,
+def placement_rate(b: np.ndarray, goal: np.ndarray, time_constant_s: float,
                 speed_mps: float) -> np.ndarray:
     """db/dt [m/s]: first-order lag towards ``goal`` [m] with speed limit ``speed_mps``."""
     u = (goal - b) / time_constant_s

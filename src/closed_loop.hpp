@@ -1,118 +1,99 @@
-// The glue between the closed loop and the integrator: the System as an OdeSystem, and the
-// recorder of the output samples (every field of bracing.problem.Samples).
+// The closed loop as one right-hand side dy/dt = f(t, y) (bracing/problem.py; the Python twin is
+// bracing/closed_loop.py): the plant of Eq. 1 and 20-22 with the contact set, the controller of
+// Eq. 23-25 / 31 with the control set and its own payload (m(t) or the estimate), the estimator
+// and placement states, and the energy quadratures of Eq. 29-30 and the power balance.
+//
+// State y = [theta (n), theta_dot (n), i (n), p_hat (n) and m_hat (estimator only),
+//            b_k (3 per online brace), then the quadratures: E_in (n), R i^2, D theta_dot^2,
+//            friction loss, normal-force work]. The first ``nd`` entries are the dynamic states
+// (they carry the Jacobian); the ``n + 4`` quadratures feed nothing back.
 #pragma once
 
+#include <stdexcept>
 #include <string>
 #include <vector>
 
-#include "integrate.hpp"
-#include "system.hpp"
+#include "constraint.hpp"
+#include "control.hpp"
+#include "dynamics.hpp"
+#include "motor.hpp"
+#include "problem.hpp"
+#include "rigid_body.hpp"
 
 namespace bracing {
 
-//! The outputs of the closed loop that are not states, z = (v (n), f_n of the contact set (s)),
-//! and their time derivative dz/dt = dz/dy_d f_d + dz/dt at a point where the Jacobian was
-//! evaluated (its probes give dz/dy_d with the columns of J). Between two such points (a step's
-//! ends) the samples take z from the cubic Hermite interpolant, like the states.
-struct OutputPoint {
-  double t = -1.0;
-  Vec z, dz;
+//! A run ends (painleve, lift_off, diverged); ``message`` is the one of problem.py without the
+//! "(stopped at ...)" tail.
+struct Stop : std::runtime_error {
+  std::string reason;
+  double t;
+  Stop(std::string why, const std::string& message, double at)
+      : std::runtime_error(message), reason(std::move(why)), t(at) {}
 };
 
-//! The System as an ODE: stages and step ends run the stop checks, the Jacobian probes do not;
-//! a step end keeps its by-products (f_n, gaps) in ``end``.
-class ClosedLoop : public OdeSystem {
+//! What one evaluation gives besides dy/dt (the outputs of a sample, the event functions).
+struct Aux {
+  Vec fn;                     //!< (p,) f_n [N] of the contact points, 0 for the others
+  Vec v;                      //!< (n,) [V]
+  Vec gap;                    //!< (p,) C_k / |n_k| [m]
+  std::vector<Vec3> brace_r;  //!< (p,) brace point positions [m]
+  std::vector<Vec3> b;        //!< (p,) brace targets [m]
+  Vec3 hand = Vec3::Zero(), hand_d = Vec3::Zero();
+  double m_plant = 0.0, m_hat = 0.0;
+  double a_min = 0.0, r_min = 0.0;  //!< Painlevé margins (contact set non-empty)
+};
+
+class ClosedLoop {
  public:
-  explicit ClosedLoop(System& system) : sys(system) {}
-  int size() const override { return sys.ny; }
-  int stiff_size() const override { return sys.nd; }
-  int second_order_size() const override { return sys.n; }  // theta' = theta_dot
-  void rhs(double t, const Vec& y, Vec& f) override { sys.eval(t, y, f, nullptr, true); }
-  void rhs_end(double t, const Vec& y, Vec& f) override {
-    sys.eval(t, y, f, &end, true);
-    sys.current_columns(y, current_);  // the next step's Jacobian starts here
-    sys.outputs(z_end_);
-    sys.output_current_columns(dz_di_);
-    cache_t_ = t;
-    cache_y_ = y;
-  }
-  void probe(double t, const Vec& y, Vec& f) override { sys.eval(t, y, f, nullptr, false); }
-  //! Finite differences in theta, theta_dot and the estimator/placement states; the current
-  //! columns analytic (System::current_columns) when (t, y) is the last step end, and there the
-  //! outputs' derivatives dz/dy_d from the same probes.
-  int jacobian(double t, const Vec& y, const Vec& f, Mat& J) override {
-    const int n = sys.n;
-    J.resize(sys.ny, sys.nd);
-    yp_ = y;
-    fp_.resize(y.size());
-    cached_ = t == cache_t_ && cache_y_.size() == y.size() && cache_y_ == y;
-    if (cached_) Gz_.resize(z_end_.size(), sys.nd);
-    int used = 0;
-    for (int j = 0; j < sys.nd; ++j) {
-      if (cached_ && j >= 2 * n && j < 3 * n) continue;
-      const double dj = fd_column(t, y, f, j, J, yp_, fp_);
-      if (cached_) {
-        sys.outputs(zp_);
-        Gz_.col(j) = (zp_ - z_end_) / dj;
-      }
-      ++used;
-    }
-    if (cached_) {
-      J.middleCols(2 * n, n) = current_;
-      Gz_.middleCols(2 * n, n) = dz_di_;
-    }
-    return used;
-  }
-  //! f_t by a forward difference; at a step end also dz/dt, which completes the output point.
-  double time_derivative(double t, const Vec& y, const Vec& f, Vec& ft) override {
-    const double dt = OdeSystem::time_derivative(t, y, f, ft);
-    if (!cached_) return dt;
-    sys.outputs(zp_);
-    OutputPoint& out = points_[next_point_];
-    next_point_ ^= 1;
-    out.t = t;
-    out.z = z_end_;
-    out.dz = (zp_ - z_end_) / dt;
-    out.dz.noalias() += Gz_ * f.head(sys.nd);
-    return dt;
-  }
-  //! The output points at t0 and t1 (the last step's ends), or null when there are none.
-  bool output_points(double t0, double t1, const OutputPoint*& a, const OutputPoint*& b) const {
-    a = b = nullptr;
-    for (const OutputPoint& pt : points_) {
-      if (pt.t == t0) a = &pt;
-      if (pt.t == t1) b = &pt;
-    }
-    return a != nullptr && b != nullptr && a != b && a->z.size() == b->z.size();
-  }
-  System& sys;
-  Aux end;
+  explicit ClosedLoop(const Problem& pb);
+
+  const Problem& pb;
+  RigidBody body;
+  int n, p, nd, nquad, ny;
+  int i_phat, i_mhat, i_b;  //!< offsets of p_hat, m_hat, the online targets (-1: none)
+  Vec3 g_w;
+
+  std::vector<int> contact, control;  //!< sorted; contact within control
+  void set_sets(const std::vector<int>& contact_set, const std::vector<int>& control_set);
+  //! the payload schedule interval of the current segment (Problem::payload_in)
+  int interval = 0;
+
+  Vec initial_state() const;
+  Vec q_of(const Vec& theta) const;
+  void q_into(const Eigen::Ref<const Vec>& theta, Vec& q) const;
+
+  //! f = dy/dt at (t, y); fills ``aux`` when given. ``checks``: the Painlevé test and the
+  //! divergence checks throw Stop (off for the finite-difference Jacobian's probes).
+  void eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks);
+  //! d f / d i (ny, n) at the state of the last eval() (analytic: the currents enter Eq. 1, 20,
+  //! 21, the estimator and the quadratures linearly, the controller's torque not at all, the
+  //! voltage only through the current loop's -K_i i).
+  void current_columns(const Vec& y, Mat& out);
+  //! The outputs z = (v (n), f_n of the contact set (s)) of the last eval() [V], [N].
+  void outputs(Vec& z) const;
+  //! d z / d i ((n + s), n) at the state of the last eval() (after current_columns()).
+  void output_current_columns(Mat& out) const;
+  //! The by-products of a sample at (t, y) whose outputs z (v, f_n) are known (interpolated):
+  //! positions from the kinematics alone, targets, payloads. No stop checks.
+  void sample_aux(double t, const Vec& y, const Vec& z, Aux& aux);
+  //! The plastic impact of problem.py over ``set`` (plant M at t): y with theta_dot replaced.
+  Vec impact(double t, const Vec& y, const std::vector<int>& set);
+
+  long evaluations = 0;
 
  private:
-  Mat current_, Gz_, dz_di_;
-  double cache_t_ = -1.0;
-  bool cached_ = false;
-  Vec cache_y_, yp_, fp_, z_end_, zp_;
-  OutputPoint points_[2];
-  int next_point_ = 0;
+  BodyTerms bt_;
+  ConstraintTerms kin_;
+  PayloadArm plant_, ctrl_;
+  std::vector<char> which_;  //!< (p,) the brace points of the control set
+  ForceRelation rel_plant_, rel_ctrl_;
+  std::vector<Vec3> b_, bdot_;
+  Vec q_, fn_, tau_m_, ddtheta_, dtheta_, cur_, tau_, v_, dv_di_, tau_c_, scratch_;
+  ControlScratch control_scratch_;
+  Mat G_, dfn_;
+  Vec3 hand_r_ = Vec3::Zero();
+  std::vector<Vec3> brace_r_;
+  bool needs_payload_ = true;  //!< a payload mass or an estimate (else J_P, a_P0 are not needed)
 };
-
-//! The output samples, row-major, NaN until recorded.
-struct Recorder {
-  Recorder(const Problem& pb, bool braced);
-  int N, n, p, nfn;
-  std::vector<double> theta, dtheta, cur, v, fn, hand, hand_d, brace, constraint, energy_in,
-      losses, payload, payload_est, brace_target;
-  int reached = 0;  //!< index of the last sample recorded
-  //! Sample k at t [s]: the state y with the by-products of its evaluation (current sets).
-  void record(int k, const Vec& y, const Aux& aux, const System& sys);
-  //! The run ends at t [s]: drop the samples after it.
-  void stop_at(const Vec& t_out, double t);
-};
-
-//! Integrates with the current contact sets from (ta, ya) to tb and returns the state there;
-//! with ``record``, records the output samples in (ta, tb].
-Vec advance(ClosedLoop& ode, const IntegratorSettings& settings, Counters& cnt, Recorder& rec,
-            const Vec& t_out, double ta, const Vec& ya, double tb, bool record);
 
 }  // namespace bracing

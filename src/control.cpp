@@ -2,14 +2,13 @@
 
 #include <cmath>
 
-#include <Eigen/LU>
 
 namespace bracing {
 
 void circle_target(const Problem& pb, double t, Vec3& rd, Vec3& drd) {
-  const double c = std::cos(pb.omega * t), s = std::sin(pb.omega * t);
-  rd = pb.circle_c + c * pb.circle_u + s * pb.circle_v;                 // Eq. 26
-  drd = (pb.omega * c) * pb.circle_v - (pb.omega * s) * pb.circle_u;    // Eq. 27
+  const double c = std::cos(pb.circle_omega * t), s = std::sin(pb.circle_omega * t);
+  rd = pb.circle_center_m + c * pb.circle_u_m + s * pb.circle_v_m;                 // Eq. 26
+  drd = (pb.circle_omega * c) * pb.circle_v_m - (pb.circle_omega * s) * pb.circle_u_m;    // Eq. 27
 }
 
 void hand_torque(const Problem& pb, const BodyTerms& body, const Vec& dtheta, const Vec3& rd,
@@ -21,7 +20,7 @@ void hand_torque(const Problem& pb, const BodyTerms& body, const Vec& dtheta, co
   out.noalias() = J.transpose() * f;
 }
 
-void add_brace_torque(const Problem& pb, const BodyTerms& body, const BraceKinematics& kin,
+void add_brace_torque(const Problem& pb, const BodyTerms& body, const ConstraintTerms& kin,
                       const std::vector<int>& set, const std::vector<Vec3>& b,
                       const std::vector<Vec3>& bdot, Vec& p_vec) {
   for (const int k : set) {
@@ -35,7 +34,7 @@ void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_ve
                     ControlScratch& sc) {
   const int s = rel.size();
   sc.fnd.resize(s);
-  for (int j = 0; j < s; ++j) sc.fnd[j] = pb.fn_desired[rel.set[j]];
+  for (int j = 0; j < s; ++j) sc.fnd[j] = pb.fn_desired_N[rel.set[j]];
   Vec& w = sc.w;
   w = rel.a;
   w.noalias() -= rel.A * sc.fnd;
@@ -58,25 +57,11 @@ void bracing_torque(const Problem& pb, const ForceRelation& rel, const Vec& p_ve
   tau.noalias() += rel.BT * sc.lam;
 }
 
-void motor_voltage(const Problem& pb, const Vec& tau, const Eigen::Ref<const Vec>& dtheta,
-                   const Eigen::Ref<const Vec>& cur, Vec& v, Vec& dv_di) {
-  v.resize(pb.n);
-  dv_di.setZero(pb.n);
+void saturate_torque(const Problem& pb, Vec& tau) {
+  if (!pb.saturate) return;
   for (int j = 0; j < pb.n; ++j) {
-    const double lim = pb.effort_limit[j];
-    const double tj = (!pb.saturate || std::isinf(lim)) ? tau[j]
-                                                         : std::fmin(std::fmax(tau[j], -lim), lim);
-    double vj = pb.Kv[j] * tj;
-    if (pb.current_loop) {  // back-EMF fed forward, the current error fed back
-      vj += pb.Km[j] * dtheta[j] + pb.current_gain[j] * (tj / pb.Km[j] - cur[j]);
-      dv_di[j] = -pb.current_gain[j];
-    }
-    const double vl = pb.voltage_limit[j];
-    if (pb.saturate && !std::isinf(vl) && std::fabs(vj) > vl) {
-      vj = std::copysign(vl, vj);
-      dv_di[j] = 0.0;
-    }
-    v[j] = vj;
+    const double lim = pb.effort_limit_Nm[j];
+    if (!std::isinf(lim)) tau[j] = std::fmin(std::fmax(tau[j], -lim), lim);
   }
 }
 

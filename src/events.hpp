@@ -1,16 +1,18 @@
-// The unilateral brace contact during a run (bracing/problem.py, "Contact events"): lift-off,
-// release and touch-down with a plastic impact. After every accepted step the event functions
-// are evaluated; an event is located inside the step to 1e-9 s (Illinois regula falsi, each
-// trial state integrated from the step's start), the sets switch, and the rest of the step is
-// integrated again with its output samples recorded again.
+// The unilateral brace contact during a run (bracing/problem.py, "Contact events"; the Python
+// twin is bracing/events.py): lift-off, release and touch-down with a plastic impact. After
+// every accepted step the event functions are evaluated; an event is located inside the step to
+// 1e-9 s (Illinois regula falsi, each trial state integrated from the step's start), the sets
+// switch, and the rest of the step is integrated again with its output samples recorded again.
 #pragma once
 
 #include <string>
 #include <vector>
 
-#include "closed_loop.hpp"
+#include "closed_loop_ode.hpp"
 
 namespace bracing {
+
+struct Recorder;  // simulate.hpp
 
 struct ContactEvent {
   double t;           //!< [s]
@@ -20,7 +22,7 @@ struct ContactEvent {
 
 class ContactEvents {
  public:
-  ContactEvents(ClosedLoop& ode, const IntegratorSettings& settings, Counters& cnt,
+  ContactEvents(ClosedLoopOde& ode, const IntegratorSettings& settings, Counters& cnt,
                 Recorder& rec, const Vec& t_out, const Vec& y0);
 
   //! After an accepted step ending at (t, y) with the step end's by-products ``end``: handles
@@ -45,8 +47,8 @@ class ContactEvents {
   bool in_contact(int k) const;
   bool in_control(int k) const;
 
-  ClosedLoop& ode_;
-  System& sys_;
+  ClosedLoopOde& ode_;
+  ClosedLoop& loop_;
   const IntegratorSettings& set_;
   Counters& cnt_;
   Recorder& rec_;

@@ -465,9 +465,9 @@ def test_the_native_integrators_step_control_has_the_error_estimates_exponent() 
     integrator alone (``ode_test`` records the accepted steps' end times; the quadrature
     q' = y^2 is left out of the error norm, whose relative error is not a function of h alone
     while q is small)."""
-    from bracing.engines import native
+    from bracing.engines import probes
 
-    out = native.ode_test(np.array([[1.0]]), np.array([0.0]), 0.0, np.array([1.0]),
+    out = probes.ode_test(np.array([[1.0]]), np.array([0.0]), 0.0, np.array([1.0]),
                           np.array([0.0, 5.0]), method="rodas4", jac="exact", rtol=1e-9,
                           atol=1e-300, control_quadratures=False)
     assert out["y"][-1, 0] == pytest.approx(np.exp(5.0), rel=1e-7)
