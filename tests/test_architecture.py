@@ -19,8 +19,9 @@ its own layer and of the layers below it, never of a layer above:
    map's file format and lookup).
 3. ``physics``: constraint (Eq. 2-19), motor (Eq. 20-21, 25), dynamics (Eq. 22), control
    (Eq. 23-31), task, ik, estimator, placement, limits, metrics (Eq. 29-35), problem (the
-   contract of both engines).
-4. ``engines``: engines (native, python), integrate, events.
+   contract of both engines), rigid_body (Pinocchio's terms of Eq. 20).
+4. ``engines``: engines (native, python), closed_loop (the whole right-hand side) and
+   closed_loop_fused (its fast copy), integrate, events.
 5. ``run``: stages (the stages of one run), simulation, result.
 6. ``study``: evaluate (the one point evaluator), sweep (grids, executors, the store), optimize
    (search, Pareto front, the brace map computed).
@@ -48,8 +49,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
                      "bracing.brace_map")),
     ("physics", ("bracing.constraint", "bracing.motor", "bracing.dynamics", "bracing.control",
                  "bracing.task", "bracing.ik", "bracing.estimator", "bracing.placement",
-                 "bracing.limits", "bracing.metrics", "bracing.problem")),
-    ("engines", ("bracing.engines", "bracing.engines.*", "bracing.integrate", "bracing.events")),
+                 "bracing.limits", "bracing.metrics", "bracing.problem", "bracing.rigid_body")),
+    ("engines", ("bracing.engines", "bracing.engines.*", "bracing.closed_loop",
+                 "bracing.closed_loop_fused", "bracing.integrate", "bracing.events")),
     ("run", ("bracing.stages", "bracing.stages.*", "bracing.simulation", "bracing.result")),
     ("study", ("bracing.evaluate", "bracing.sweep", "bracing.sweep.*", "bracing.optimize",
                "bracing.optimize.*")),
