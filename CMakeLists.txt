@@ -86,6 +86,8 @@ nanobind_add_module(_native NOMINSIZE
   src/estimator.cpp
   src/placement.cpp
   src/closed_loop.cpp
+  src/derivatives.cpp
+  src/linearize.cpp
   src/integrate.cpp
   src/events.cpp
   src/simulate.cpp)

@@ -152,14 +152,22 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
       force_relation(pb, kin_, control, ctrl.Minv, &ctrl, ctrl.stamp, ctrl.bias, rel_ctrl_);
       rel = &rel_ctrl_;
     }
-    Vec& p_vec = scratch_;
+    Vec& p_vec = p_;
     hand_torque(pb, bt_, dtheta, rd, drd, p_vec);
     add_brace_torque(pb, bt_, kin_, control, b_, bdot_, p_vec);                // Eq. 24
     bracing_torque(pb, *rel, p_vec, tau, control_scratch_);                    // Eq. 23
+    ctrl_rel_ = rel;
   } else {
     hand_torque(pb, bt_, dtheta, rd, drd, tau);                                // Eq. 31
+    p_ = tau;
     if (pb.free_gravity_compensation) tau += gravity_torque(bt_, g_w, m_hat);
+    ctrl_rel_ = nullptr;
   }
+  rd_ = rd;
+  drd_ = drd;
+  m_plant_ = m_plant;
+  m_hat_ = m_hat;
+  own_ctrl_ = own_ctrl;
   saturate_torque(pb, tau);
   Vec& v = v_;
   voltage_law(pb, tau, dtheta, cur, v, dv_di_);                                // Eq. 25

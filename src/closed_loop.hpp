@@ -9,6 +9,7 @@
 // (they carry the Jacobian); the ``n + 4`` quadratures feed nothing back.
 #pragma once
 
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -79,9 +80,23 @@ class ClosedLoop {
   //! The plastic impact of problem.py over ``set`` (plant M at t): y with theta_dot replaced.
   Vec impact(double t, const Vec& y, const std::vector<int>& set);
 
+  //! The exact Jacobian at the state of the last eval() (t, y) (linearize.cpp): J (ny, nd) of
+  //! every row over the dynamic states, f_t (ny,), and when asked the outputs' dz/dy_d
+  //! ((n + s), nd) and dz/dt. Every term of eval() differentiated by hand; the currents' columns
+  //! are current_columns()'s.
+  void linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec* dzdt);
+
   long evaluations = 0;
 
  private:
+  // what eval() keeps for linearize()
+  Vec p_;                       //!< (n,) p of Eq. 24 (the free law's hand term)
+  Vec3 rd_ = Vec3::Zero(), drd_ = Vec3::Zero();
+  double m_plant_ = 0.0, m_hat_ = 0.0;
+  bool own_ctrl_ = false;
+  const ForceRelation* ctrl_rel_ = nullptr;
+  struct Lin;                   //!< linearize()'s scratch (linearize.cpp)
+  std::shared_ptr<Lin> lin_;
   BodyTerms bt_;
   ConstraintTerms kin_;
   PayloadArm plant_, ctrl_;

@@ -1,5 +1,7 @@
-// The glue between the closed loop and the integrator: the ClosedLoop as an OdeSystem, with the
-// Jacobian's analytic current columns and the dense outputs of a step's ends. (The Python engine
+// The glue between the closed loop and the integrator: the ClosedLoop as an OdeSystem, with its
+// exact Jacobian and f_t at a step's end (ClosedLoop::linearize, from that evaluation's own
+// terms) and the dense outputs of a step's ends; the finite-difference Jacobian of the route
+// before is kept as an option (IntegratorSettings::analytic_jacobian). (The Python engine
 // hands ClosedLoop.derivative to its Dormand-Prince directly: no counterpart there.)
 #pragma once
 
@@ -21,25 +23,42 @@ struct OutputPoint {
 //! not; a step end keeps its by-products (f_n, gaps) in ``end``.
 class ClosedLoopOde : public OdeSystem {
  public:
-  explicit ClosedLoopOde(ClosedLoop& closed_loop) : loop(closed_loop) {}
+  explicit ClosedLoopOde(ClosedLoop& closed_loop, bool analytic = true)
+      : loop(closed_loop), analytic_(analytic) {}
   int size() const override { return loop.ny; }
   int stiff_size() const override { return loop.nd; }
   int second_order_size() const override { return loop.n; }  // theta' = theta_dot
+  bool diagonal_block(int& start, int& size) const override {  // the currents (Eq. 21)
+    start = 2 * loop.n;
+    size = loop.n;
+    return true;
+  }
   void rhs(double t, const Vec& y, Vec& f) override { loop.eval(t, y, f, nullptr, true); }
   void rhs_end(double t, const Vec& y, Vec& f) override {
     loop.eval(t, y, f, &end, true);
-    loop.current_columns(y, current_);  // the next step's Jacobian starts here
+    if (analytic_) {  // the next step's Jacobian, exact, from this evaluation's own terms
+      loop.linearize(t, y, J_end_, ft_end_, &Gz_, &dzdt_end_);
+    } else {
+      loop.current_columns(y, current_);  // the next step's Jacobian starts here
+      loop.output_current_columns(dz_di_);
+    }
     loop.outputs(z_end_);
-    loop.output_current_columns(dz_di_);
     cache_t_ = t;
     cache_y_ = y;
   }
   void probe(double t, const Vec& y, Vec& f) override { loop.eval(t, y, f, nullptr, false); }
-  //! Finite differences in theta, theta_dot and the estimator/placement states; the current
-  //! columns analytic (ClosedLoop::current_columns) when (t, y) is the last step end, and there the
-  //! outputs' derivatives dz/dy_d from the same probes.
+  //! At the last step end (t, y) the exact Jacobian of rhs_end (no evaluation). Else, and always
+  //! with the finite-difference option: finite differences in theta, theta_dot and the
+  //! estimator/placement states, the current columns analytic (ClosedLoop::current_columns)
+  //! when (t, y) is the last step end, and there the outputs' derivatives dz/dy_d from the same
+  //! probes.
   int jacobian(double t, const Vec& y, const Vec& f, Mat& J) override {
     const int n = loop.n;
+    cached_ = t == cache_t_ && cache_y_.size() == y.size() && cache_y_ == y;
+    if (analytic_ && cached_) {
+      J = J_end_;
+      return 0;
+    }
     J.resize(loop.ny, loop.nd);
     yp_ = y;
     fp_.resize(y.size());
@@ -61,8 +80,19 @@ class ClosedLoopOde : public OdeSystem {
     }
     return used;
   }
-  //! f_t by a forward difference; at a step end also dz/dt, which completes the output point.
+  //! f_t exact at a step end (else by a forward difference); there also dz/dt, which completes
+  //! the output point.
   double time_derivative(double t, const Vec& y, const Vec& f, Vec& ft) override {
+    if (analytic_ && cached_) {
+      ft = ft_end_;
+      OutputPoint& out = points_[next_point_];
+      next_point_ ^= 1;
+      out.t = t;
+      out.z = z_end_;
+      out.dz = dzdt_end_;
+      out.dz.noalias() += Gz_ * f.head(loop.nd);
+      return 0.0;
+    }
     const double dt = OdeSystem::time_derivative(t, y, f, ft);
     if (!cached_) return dt;
     loop.outputs(zp_);
@@ -87,7 +117,9 @@ class ClosedLoopOde : public OdeSystem {
   Aux end;
 
  private:
-  Mat current_, Gz_, dz_di_;
+  bool analytic_ = true;
+  Mat current_, Gz_, dz_di_, J_end_;
+  Vec ft_end_, dzdt_end_;
   double cache_t_ = -1.0;
   bool cached_ = false;
   Vec cache_y_, yp_, fp_, z_end_, zp_;

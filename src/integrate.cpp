@@ -202,6 +202,68 @@ Rosenbrock::Rosenbrock(OdeSystem& sys, const IntegratorSettings& settings, Count
   y1_.resize(ny_);
   err_.resize(ny_);
   W_.resize(nd_ - m_, nd_ - m_);
+  int start = 0, size = 0;
+  has_block_ = sys.diagonal_block(start, size) && size > 0 && start >= m_ && start + size <= nd_;
+  if (has_block_) {
+    bb_ = start - m_;
+    nb_ = size;
+  }
+}
+
+void Rosenbrock::factor(double hg) {
+  const int m = m_, r = nd_ - m_;
+  W_ = -J_.block(m, m, r, r);
+  W_.diagonal().array() += 1.0 / hg;
+  if (m > 0) W_.leftCols(m) -= hg * J_.block(m, 0, r, m);
+  schur_ = false;
+  if (has_block_) {  // is the block's part of W diagonal (it is for an exact Jacobian)?
+    const auto Wbb = W_.block(bb_, bb_, nb_, nb_);
+    schur_ = true;
+    for (int j = 0; j < nb_ && schur_; ++j)
+      for (int i = 0; i < nb_; ++i)
+        if (i != j && Wbb(i, j) != 0.0) {
+          schur_ = false;
+          break;
+        }
+  }
+  if (!schur_) {
+    lu_.compute(W_);
+    return;
+  }
+  // W = [W_aa W_ab; W_ba D] with a = [0, bb) and [bb + nb, r): S = W_aa - W_ab D^-1 W_ba
+  const int a0 = bb_, a1 = r - bb_ - nb_, na = a0 + a1, b = bb_;
+  Dinv_ = W_.diagonal().segment(b, nb_).cwiseInverse();
+  Wab_.resize(na, nb_);
+  Wab_.topRows(a0) = W_.block(0, b, a0, nb_);
+  Wab_.bottomRows(a1) = W_.block(b + nb_, b, a1, nb_);
+  WbaS_.resize(nb_, na);
+  WbaS_.leftCols(a0).noalias() = Dinv_.asDiagonal() * W_.block(b, 0, nb_, a0);
+  WbaS_.rightCols(a1).noalias() = Dinv_.asDiagonal() * W_.block(b, b + nb_, nb_, a1);
+  S_.resize(na, na);
+  S_.topLeftCorner(a0, a0) = W_.topLeftCorner(a0, a0);
+  S_.topRightCorner(a0, a1) = W_.topRightCorner(a0, a1);
+  S_.bottomLeftCorner(a1, a0) = W_.bottomLeftCorner(a1, a0);
+  S_.bottomRightCorner(a1, a1) = W_.bottomRightCorner(a1, a1);
+  S_.noalias() -= Wab_ * WbaS_;
+  lu_.compute(S_);
+}
+
+void Rosenbrock::solve_reduced(const Vec& rhs, Eigen::Ref<Vec> x) {
+  if (!schur_) {
+    x = lu_.solve(rhs);
+    return;
+  }
+  const int r = nd_ - m_, a0 = bb_, a1 = r - bb_ - nb_, b = bb_;
+  xb_ = Dinv_.cwiseProduct(rhs.segment(b, nb_));
+  ra_.resize(a0 + a1);
+  ra_.head(a0) = rhs.head(a0);
+  ra_.tail(a1) = rhs.tail(a1);
+  ra_.noalias() -= Wab_ * xb_;
+  xa_ = lu_.solve(ra_);
+  x.head(a0) = xa_.head(a0);
+  x.tail(a1) = xa_.tail(a1);
+  x.segment(b, nb_) = xb_;
+  x.segment(b, nb_).noalias() -= WbaS_ * xa_;
 }
 
 void Rosenbrock::start(double t, const Vec& y, double h0) {
@@ -241,29 +303,48 @@ void Rosenbrock::step(double t_stop) {
     // (Hairer & Wanner's rodas.f, the M1 > 0 option): an LU of size nd - m instead of nd.
     const double hg = h * tab_.gamma;
     const int m = m_, r = nd_ - m_;
-    W_ = -J_.block(m, m, r, r);
-    W_.diagonal().array() += 1.0 / hg;
-    if (m > 0) W_.leftCols(m) -= hg * J_.block(m, 0, r, m);
-    lu_.compute(W_);
+    factor(hg);
     const int S = tab_.stages;
     for (int i = 0; i < S; ++i) {
       if (i == 0) {
         stage_f_ = f_;
       } else if (tab_.new_f[i]) {
-        stage_y_ = y_;
-        for (int j = 0; j < i; ++j) stage_y_ += tab_.a[i][j] * u_[j];
+        // stage_y = y + sum_j a_ij u_j (one pass over the components)
+        double* sy = stage_y_.data();
+        const double* yy = y_.data();
+        for (int k = 0; k < ny_; ++k) sy[k] = yy[k];
+        for (int j = 0; j < i; ++j) {
+          const double a = tab_.a[i][j];
+          if (a == 0.0) continue;
+          const double* uj = u_[j].data();
+          for (int k = 0; k < ny_; ++k) sy[k] += a * uj[k];
+        }
         sys_.rhs(t_ + tab_.alpha_sum[i] * h, stage_y_, stage_f_);
       }
-      rhs_ = stage_f_;
-      for (int j = 0; j < i; ++j) rhs_ += (tab_.c[i][j] / h) * u_[j];
-      if (tab_.d[i] != 0.0) rhs_ += (tab_.d[i] * h) * ft_;
+      {  // rhs = f_i + sum_j (c_ij / h) u_j + d_i h f_t
+        double* rr = rhs_.data();
+        const double* sf = stage_f_.data();
+        for (int k = 0; k < ny_; ++k) rr[k] = sf[k];
+        for (int j = 0; j < i; ++j) {
+          const double cj = tab_.c[i][j] / h;
+          if (cj == 0.0) continue;
+          const double* uj = u_[j].data();
+          for (int k = 0; k < ny_; ++k) rr[k] += cj * uj[k];
+        }
+        if (tab_.d[i] != 0.0) {
+          const double dh = tab_.d[i] * h;
+          const double* fp = ft_.data();
+          for (int k = 0; k < ny_; ++k) rr[k] += dh * fp[k];
+        }
+      }
       if (m > 0) {
         rhs2_ = rhs_.segment(m, r);
         rhs2_.noalias() += hg * (J_.block(m, 0, r, m) * rhs_.head(m));
-        u_[i].segment(m, r) = lu_.solve(rhs2_);
+        solve_reduced(rhs2_, u_[i].segment(m, r));
         u_[i].head(m) = hg * (rhs_.head(m) + u_[i].segment(m, m));
       } else {
-        u_[i].head(nd_) = lu_.solve(rhs_.head(nd_));
+        rhs2_ = rhs_.head(nd_);
+        solve_reduced(rhs2_, u_[i].head(nd_));
       }
       u_[i].tail(ny_ - nd_) =
           hg * (rhs_.tail(ny_ - nd_) + J_.bottomRows(ny_ - nd_) * u_[i].head(nd_));

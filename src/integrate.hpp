@@ -83,6 +83,11 @@ class OdeSystem {
   virtual int second_order_size() const { return 0; }
   //! f(t, y); may throw to end the integration.
   virtual void rhs(double t, const Vec& y, Vec& f) = 0;
+  //! A block of the stiff states [start, start + size) whose Jacobian rows restricted to the
+  //! block's columns are diagonal (the closed loop's currents: di/dt depends on i only through
+  //! -R i / L and the current loop's -K_i i): the stage systems are then solved through the Schur
+  //! complement of that block. Returns false when there is none.
+  virtual bool diagonal_block(int& start, int& size) const { return false; }
   //! f at an accepted step's end (the system may keep by-products); defaults to rhs.
   virtual void rhs_end(double t, const Vec& y, Vec& f) { rhs(t, y, f); }
   //! f at a finite-difference probe (no stop checks); defaults to rhs.
@@ -116,6 +121,9 @@ struct IntegratorSettings {
   //! interpolation error, 1e-8 of their scale) instead of one evaluation per sample at the
   //! interpolated state (the default: the recorded outputs are those of the recorded states)
   bool interpolate_outputs = false;
+  //! the closed loop's Jacobian exact from its own derivatives (linearize.cpp), else by finite
+  //! differences (the route before, kept for comparison: the same steps to within a few)
+  bool analytic_jacobian = true;
 };
 
 struct Counters {
@@ -149,6 +157,11 @@ class Rosenbrock {
 
  private:
   void new_jacobian();  //!< J and f_t at the current point (t_, y_)
+  //! Factors the reduced stage matrix W (r, r): an LU of W, or of the Schur complement of the
+  //! diagonal block when its part of W is diagonal.
+  void factor(double hg);
+  //! x = W^-1 b in the reduced system.
+  void solve_reduced(const Vec& b, Eigen::Ref<Vec> x);
   OdeSystem& sys_;
   IntegratorSettings set_;
   Counters& cnt_;
@@ -158,6 +171,11 @@ class Rosenbrock {
   Vec y_, f_, y0_, f0_;
   Mat J_, W_;
   Eigen::PartialPivLU<Mat> lu_;
+  // the Schur complement of the diagonal block (reduced indices [bb_, bb_ + nb_))
+  bool has_block_ = false, schur_ = false;
+  int bb_ = 0, nb_ = 0;
+  Mat S_, Wab_, WbaS_;
+  Vec Dinv_, xb_, ra_, xa_;
   bool jac_valid_ = false;
   int jac_age_ = 0;
   bool jac_fresh_ = false;  // computed at the current point

@@ -8,8 +8,13 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <atomic>
 #include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
 #include <cmath>
+#include <exception>
 #include <functional>
 #include <memory>
 #include <sstream>
@@ -307,11 +312,57 @@ IntegratorSettings settings_from(const Problem& pb, const nb::dict& options) {
   if (options.contains("atol")) s.atol = nb::cast<double>(options["atol"]);
   if (options.contains("control_quadratures"))
     s.control_quadratures = nb::cast<bool>(options["control_quadratures"]);
+  if (options.contains("jacobian")) {
+    const std::string jac = nb::cast<std::string>(options["jacobian"]);
+    if (jac != "analytic" && jac != "fd")
+      fail("options.jacobian: 'analytic' (exact, the default) or 'fd' (finite differences)");
+    s.analytic_jacobian = jac == "analytic";
+  }
   if (options.contains("interpolate_outputs"))
     s.interpolate_outputs = nb::cast<bool>(options["interpolate_outputs"]);
   if (s.jacobian_age < 1) fail("options.jacobian_age: must be >= 1");
   RosenbrockTableau::by_name(s.method);  // checks the name
   return s;
+}
+
+//! The fields of bracing.problem.Samples of a finished run (the GIL held).
+nb::dict samples_dict(const Problem& pb, RunResult& res, double wall) {
+  Recorder& r = res.rec;
+  const std::size_t N = static_cast<std::size_t>(r.reached) + 1;
+  const std::size_t n = static_cast<std::size_t>(pb.n), p = static_cast<std::size_t>(pb.p);
+  nb::dict out;
+  out["t"] = numpy(std::vector<double>(pb.t_out.data(), pb.t_out.data() + N), {N});
+  out["theta"] = numpy(head_rows(r.theta, N, n), {N, n});
+  out["dtheta"] = numpy(head_rows(r.dtheta, N, n), {N, n});
+  out["i"] = numpy(head_rows(r.cur, N, n), {N, n});
+  out["v"] = numpy(head_rows(r.v, N, n), {N, n});
+  out["fn"] = numpy(head_rows(r.fn, N, r.nfn), {N, static_cast<size_t>(r.nfn)});
+  out["hand"] = numpy(head_rows(r.hand, N, 3), {N, 3});
+  out["hand_d"] = numpy(head_rows(r.hand_d, N, 3), {N, 3});
+  out["brace"] = numpy(head_rows(r.brace, N, 3 * p), {N, p, 3});
+  out["constraint"] = numpy(head_rows(r.constraint, N, p), {N, p});
+  out["energy_in"] = numpy(head_rows(r.energy_in, N, n), {N, n});
+  out["losses"] = numpy(head_rows(r.losses, N, 4), {N, 4});
+  out["payload_kg"] = numpy(head_rows(r.payload, N, 1), {N});
+  out["payload_est_kg"] = numpy(head_rows(r.payload_est, N, 1), {N});
+  out["brace_target"] = numpy(head_rows(r.brace_target, N, 3 * p), {N, p, 3});
+  nb::list events;
+  for (const ContactEvent& e : res.events) {
+    nb::dict ev;
+    ev["t_s"] = e.t;
+    ev["type"] = e.type;
+    ev["brace"] = e.brace;
+    events.append(ev);
+  }
+  out["events"] = events;
+  out["stop_reason"] = res.stop_reason.empty() ? nb::none() : nb::cast(res.stop_reason);
+  out["stop_message"] = res.stop_message;
+  out["steps"] = res.counters.steps;
+  out["rejected"] = res.counters.rejected;
+  out["evaluations"] = res.evaluations;
+  out["jacobians"] = res.counters.jacobians;
+  out["wall_time_s"] = wall;
+  return out;
 }
 
 //! The run, with the GIL released; returns the fields of bracing.problem.Samples.
@@ -332,41 +383,93 @@ nb::dict run(const nb::dict& problem, nb::object progress, const nb::dict& optio
     res = std::make_unique<RunResult>(simulate(*pb, settings, cb));
     wall = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   }
-  Recorder& r = res->rec;
-  const std::size_t N = static_cast<std::size_t>(r.reached) + 1;
-  const std::size_t n = static_cast<std::size_t>(pb->n), p = static_cast<std::size_t>(pb->p);
-  nb::dict out;
-  out["t"] = numpy(std::vector<double>(pb->t_out.data(), pb->t_out.data() + N), {N});
-  out["theta"] = numpy(head_rows(r.theta, N, n), {N, n});
-  out["dtheta"] = numpy(head_rows(r.dtheta, N, n), {N, n});
-  out["i"] = numpy(head_rows(r.cur, N, n), {N, n});
-  out["v"] = numpy(head_rows(r.v, N, n), {N, n});
-  out["fn"] = numpy(head_rows(r.fn, N, r.nfn), {N, static_cast<size_t>(r.nfn)});
-  out["hand"] = numpy(head_rows(r.hand, N, 3), {N, 3});
-  out["hand_d"] = numpy(head_rows(r.hand_d, N, 3), {N, 3});
-  out["brace"] = numpy(head_rows(r.brace, N, 3 * p), {N, p, 3});
-  out["constraint"] = numpy(head_rows(r.constraint, N, p), {N, p});
-  out["energy_in"] = numpy(head_rows(r.energy_in, N, n), {N, n});
-  out["losses"] = numpy(head_rows(r.losses, N, 4), {N, 4});
-  out["payload_kg"] = numpy(head_rows(r.payload, N, 1), {N});
-  out["payload_est_kg"] = numpy(head_rows(r.payload_est, N, 1), {N});
-  out["brace_target"] = numpy(head_rows(r.brace_target, N, 3 * p), {N, p, 3});
-  nb::list events;
-  for (const ContactEvent& e : res->events) {
-    nb::dict ev;
-    ev["t_s"] = e.t;
-    ev["type"] = e.type;
-    ev["brace"] = e.brace;
-    events.append(ev);
+  return samples_dict(*pb, *res, wall);
+}
+
+//! Many runs on a pool of ``threads`` threads in one call: every problem is read first (the GIL
+//! held; a bad one fails the call before any run), then the GIL is released and the threads take
+//! the problems in turn (each run its own ClosedLoop and Pinocchio Data; runs of one model text
+//! share its parsed model, model_io.hpp); the calling thread wakes every 50 ms to see Ctrl-C (the
+//! threads then take no new problem) and calls ``done(finished)`` when runs have finished.
+//! Returns the Samples dicts in the order of ``problems``; an error inside a run is raised after
+//! the others have ended, for the first such problem.
+nb::list run_many(const nb::list& problems, int threads, const nb::dict& options, nb::object done) {
+  const std::size_t count = nb::len(problems);
+  if (threads < 1) fail("threads: must be >= 1");
+  std::vector<std::unique_ptr<Problem>> pbs;
+  std::vector<IntegratorSettings> settings;
+  for (std::size_t k = 0; k < count; ++k) {
+    nb::dict d;
+    if (!nb::try_cast<nb::dict>(problems[k], d))
+      fail("problems[" + std::to_string(k) + "]: need a Problem.to_native() dict");
+    pbs.push_back(parse_problem(d));
+    settings.push_back(settings_from(*pbs.back(), options));
   }
-  out["events"] = events;
-  out["stop_reason"] = res->stop_reason.empty() ? nb::none() : nb::cast(res->stop_reason);
-  out["stop_message"] = res->stop_message;
-  out["steps"] = res->counters.steps;
-  out["rejected"] = res->counters.rejected;
-  out["evaluations"] = res->evaluations;
-  out["jacobians"] = res->counters.jacobians;
-  out["wall_time_s"] = wall;
+  std::vector<std::unique_ptr<RunResult>> results(count);
+  std::vector<double> walls(count, 0.0);
+  std::vector<std::string> errors(count);
+  std::atomic<std::size_t> next{0}, finished{0};
+  std::atomic<bool> cancel{false};
+  std::mutex mutex;
+  std::condition_variable wake;
+  auto worker = [&]() {
+    for (;;) {
+      const std::size_t k = next.fetch_add(1);
+      if (k >= count || cancel.load()) break;
+      try {
+        const auto t0 = std::chrono::steady_clock::now();
+        results[k] = std::make_unique<RunResult>(simulate(*pbs[k], settings[k], {}));
+        walls[k] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      } catch (const std::exception& exc) {
+        errors[k] = exc.what();
+      }
+      {
+        const std::lock_guard<std::mutex> lock(mutex);
+        finished.fetch_add(1);
+      }
+      wake.notify_one();
+    }
+  };
+  bool interrupted = false;
+  std::exception_ptr raised;  // an exception of done(), raised again with the GIL held
+  {
+    nb::gil_scoped_release release;
+    const int nthreads = static_cast<int>(std::min<std::size_t>(threads, std::max<std::size_t>(count, 1)));
+    std::vector<std::thread> pool;
+    for (int k = 0; k < nthreads; ++k) pool.emplace_back(worker);
+    std::size_t reported = 0;
+    std::unique_lock<std::mutex> lock(mutex);
+    while (finished.load() < count) {
+      wake.wait_for(lock, std::chrono::milliseconds(50));
+      lock.unlock();
+      {
+        nb::gil_scoped_acquire acquire;
+        if (PyErr_CheckSignals() != 0) {
+          cancel.store(true);
+          interrupted = true;
+        } else if (!done.is_none() && finished.load() != reported) {
+          reported = finished.load();
+          try {
+            done(reported);
+          } catch (...) {
+            raised = std::current_exception();
+            cancel.store(true);
+            interrupted = true;
+          }
+        }
+      }
+      lock.lock();
+      if (interrupted) break;
+    }
+    lock.unlock();
+    for (std::thread& th : pool) th.join();
+  }
+  if (raised) std::rethrow_exception(raised);
+  if (interrupted) throw nb::python_error();  // the KeyboardInterrupt of PyErr_CheckSignals
+  for (std::size_t k = 0; k < count; ++k)
+    if (!errors[k].empty()) fail("problems[" + std::to_string(k) + "]: " + errors[k]);
+  nb::list out;
+  for (std::size_t k = 0; k < count; ++k) out.append(samples_dict(*pbs[k], *results[k], walls[k]));
   return out;
 }
 
@@ -378,6 +481,10 @@ NB_MODULE(_native, m) {
   m.attr("pinocchio_version") = BRACING_PINOCCHIO_VERSION;
   m.def("run", &bracing::run, "problem"_a, "progress"_a = nb::none(), "options"_a = nb::dict(),
         "Run a Problem.to_native() dict; returns the Samples fields as a dict.");
+  m.def("run_many", &bracing::run_many, "problems"_a, "threads"_a, "options"_a = nb::dict(),
+        "done"_a = nb::none(),
+        "Run many Problem.to_native() dicts on a pool of threads (the GIL released); returns "
+        "their Samples dicts in order.");
   m.def("problem_fields", &bracing::problem_fields,
         "The binding's table of the Problem fields: (name, shape rule) in its order.");
   nb::module_ probes = m.def_submodule("probes", "The debug entry points of the tests.");

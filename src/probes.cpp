@@ -1,7 +1,7 @@
 // The debug entry points of the native core, the submodule bracing._native.probes (the Python
 // side is bracing/engines/probes.py): one right-hand side of the closed loop with its
-// by-products, its Jacobian, the plastic impact, the rigid-body terms, and the integrator alone
-// on a linear test ODE. The tests (tests/test_native*.py) and tools/memcheck_native.py use them;
+// by-products, its Jacobian (exact and by finite differences), the plastic impact, the rigid-body
+// terms and their derivatives, and the integrator alone on a linear test ODE. The tests (tests/test_native*.py) and tools/memcheck_native.py use them;
 // a run is module.cpp's run().
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
@@ -15,6 +15,7 @@
 #include "binding.hpp"
 #include "closed_loop.hpp"
 #include "closed_loop_ode.hpp"
+#include "derivatives.hpp"
 #include "integrate.hpp"
 #include "rigid_body.hpp"
 
@@ -89,6 +90,88 @@ nb::dict jacobian(const nb::dict& problem, double t, nb::ndarray<const double, n
   nb::dict out;
   out["fd"] = numpy(J);
   out["current"] = numpy(current);
+  return out;
+}
+
+//! The exact Jacobian (ClosedLoop::linearize) at (t, y): J (ny, nd), f_t (ny,), the outputs'
+//! dz/dy_d and dz/dt, with f and z = (v, f_n of the contact set) of the same evaluation.
+nb::dict linearize(const nb::dict& problem, double t, nb::ndarray<const double, nb::c_contig> y,
+                   const std::vector<int>& contact, const std::vector<int>& control) {
+  Probe pr = probe(problem, t, y, contact, control);
+  Vec f, ft, dzdt, z;
+  Mat J, Gz;
+  pr.loop->eval(t, pr.y, f, nullptr, false);
+  pr.loop->linearize(t, pr.y, J, ft, &Gz, &dzdt);
+  pr.loop->outputs(z);
+  nb::dict out;
+  out["J"] = numpy(J);
+  out["ft"] = numpy(ft);
+  out["Gz"] = numpy(Gz);
+  out["dzdt"] = numpy(dzdt);
+  out["f"] = numpy(f);
+  out["z"] = numpy(z);
+  return out;
+}
+
+//! The rigid-body derivatives of derivatives.hpp at Pinocchio's q, qd and the joint accelerations
+//! a, with a point mass [kg] at the payload frame: RNEA's d tau/dq, d tau/dqd (gravity on),
+//! d(M a)/dq, dg/dq, the payload-0 arm's C_0^T qd and its derivatives, and for the hand, the payload
+//! point and each brace point d(J qd)/dq, d(J a)/dq, d a0/dq and d(J^T F)/dq for F = (1, 2, 3).
+nb::dict derivative_terms(const nb::dict& problem, nb::ndarray<const double, nb::c_contig> q,
+                          nb::ndarray<const double, nb::c_contig> v,
+                          nb::ndarray<const double, nb::c_contig> a, double mass) {
+  std::unique_ptr<Problem> pb = parse_problem(problem);
+  RigidBody body(pb->model, pb->hand_fid, pb->payload_fid, pb->brace_fids);
+  const int n = body.nv();
+  if (q.ndim() != 1 || static_cast<int>(q.shape(0)) != body.nq() || v.ndim() != 1 ||
+      static_cast<int>(v.shape(0)) != n || a.ndim() != 1 || static_cast<int>(a.shape(0)) != n)
+    fail("derivative_terms: q (nq,), v (nv,), a (nv,)");
+  const Vec qv = Eigen::Map<const Vec>(q.data(), body.nq());
+  const Vec vv = Eigen::Map<const Vec>(v.data(), n);
+  const Vec av = Eigen::Map<const Vec>(a.data(), n);
+  BodyTerms bt;
+  body.compute(qv, vv, true, false, bt, true);
+  const ChainState& ch = body.chain();
+  InertiaTree tree, tree0;
+  tree.build(ch, PointMass{mass, bt.payload.joint, bt.payload.r});
+  tree0.build(ch, PointMass{});
+  PassScratch sc;
+  Mat dq = Mat::Zero(n, n), dv = Mat::Zero(n, n), mq = Mat::Zero(n, n), gq = Mat::Zero(n, n);
+  rnea_derivatives(ch, tree, &av, 1.0, dq, dv, sc);
+  static_derivative(ch, tree, &av, false, 1.0, mq, sc);
+  static_derivative(ch, tree, nullptr, true, 1.0, gq, sc);
+  Mat cq = Mat::Zero(n, n), cv = Mat::Zero(n, n);
+  Vec cT;
+  coriolis_t_derivatives(ch, tree0, cT, 1.0, cq, cv, sc);
+  nb::dict out;
+  out["dtau_dq"] = numpy(dq);
+  out["dtau_dv"] = numpy(dv);
+  out["dMa_dq"] = numpy(mq);
+  out["dg_dq"] = numpy(gq);
+  out["CTv"] = numpy(cT);
+  out["CTv_dq"] = numpy(cq);
+  out["CTv_dv"] = numpy(cv);
+  auto point = [&](const PointTerms& pt) {
+    PointPath pp;
+    point_path(ch, pt.joint, pt.r, pp);
+    Mat3X jv, ja, d0;
+    jx_dq(ch, pp, vv, jv);
+    jx_dq(ch, pp, av, ja);
+    drift_dq(ch, pp, vv, d0);
+    Mat G = Mat::Zero(n, n);
+    jtf_dq(ch, pp, Vec3(1.0, 2.0, 3.0), 1.0, G);
+    nb::dict d;
+    d["Jv_dq"] = numpy(Mat(jv));
+    d["Ja_dq"] = numpy(Mat(ja));
+    d["a0_dq"] = numpy(Mat(d0));
+    d["JtF_dq"] = numpy(G);
+    return d;
+  };
+  out["hand"] = point(bt.hand);
+  out["payload"] = point(bt.payload);
+  nb::list braces;
+  for (const PointTerms& pt : bt.brace) braces.append(point(pt));
+  out["brace"] = braces;
   return out;
 }
 
@@ -223,6 +306,10 @@ void add_probes(nb::module_& m) {
         "One right-hand-side evaluation (no stop checks) with its by-products.");
   m.def("jacobian", &jacobian, "problem"_a, "t"_a, "y"_a, "contact"_a, "control"_a,
         "The finite-difference Jacobian (ny, nd) and the analytic current columns (ny, n).");
+  m.def("linearize", &linearize, "problem"_a, "t"_a, "y"_a, "contact"_a, "control"_a,
+        "The exact Jacobian, f_t and the outputs' derivatives at (t, y).");
+  m.def("derivative_terms", &derivative_terms, "problem"_a, "q"_a, "v"_a, "a"_a, "mass"_a,
+        "The rigid-body derivatives of derivatives.hpp at (q, v, a) with a payload mass [kg].");
   m.def("impact", &impact, "problem"_a, "t"_a, "y"_a, "contact"_a,
         "The plastic impact over the contact set: the state with theta_dot replaced.");
   m.def("body_terms", &body_terms, "problem"_a, "q"_a, "v"_a,

@@ -30,7 +30,10 @@ bool supported_joint(const std::string& shortname) {
 }  // namespace
 
 struct RigidBody::Impl {
-  pin::Model model;
+  explicit Impl(std::shared_ptr<const pin::Model> shared)
+      : model_ptr(std::move(shared)), model(*model_ptr), data(model), data_ref(model) {}
+  std::shared_ptr<const pin::Model> model_ptr;  // shared read-only by the runs of one model text
+  const pin::Model& model;
   pin::Data data;
   pin::Data data_ref;  // computeCoriolisMatrix and positions() rewrite the kinematics
   int hand_fid = 0, payload_fid = 0;
@@ -40,18 +43,17 @@ struct RigidBody::Impl {
   //! Body i at the current configuration, world frame: mass, centre of mass, rotational inertia
   //! about the centre of mass, and joint i's motion subspace (linear part at the world origin,
   //! angular part: Pinocchio's world joint Jacobian column).
-  struct Body {
-    double m = 0.0;
-    Vec3 c = Vec3::Zero(), sv = Vec3::Zero(), sw = Vec3::Zero();
-    Mat3 I = Mat3::Zero();
-    int col = 0;
-    int parent = 0;
-  };
-  std::vector<Body> bodies;  // indexed by joint, 0 is the universe
+  using Body = ChainJoint;
+  ChainState st;
+  std::vector<Body>& bodies = st.joints;  // indexed by joint, 0 is the universe
   // the velocity recursion's joint quantities (world frame, at the world origin): angular
   // velocity w, linear velocity vo, angular acceleration dw, linear acceleration ao (theta_ddot = 0,
   // no gravity); the force F and moment N about the origin each body's subtree exerts
-  std::vector<Vec3> w, vo, dw, ao, F, N;
+  std::vector<Vec3>& w = st.w;
+  std::vector<Vec3>& vo = st.vo;
+  std::vector<Vec3>& dw = st.dw;
+  std::vector<Vec3>& ao = st.ao;
+  std::vector<Vec3> F, N;
   // the composite body of each joint's subtree about the world origin: mass, first moment
   // h = sum m c, inertia I_O = sum (I_c + m (|c|^2 1 - c c^T))
   std::vector<double> cm;
@@ -71,6 +73,7 @@ struct RigidBody::Impl {
   void place(int fid, PointTerms& out) {
     const pin::Frame& frame = model.frames[static_cast<std::size_t>(fid)];
     const pin::SE3& oMi = data.oMi[frame.parentJoint];
+    out.joint = static_cast<int>(frame.parentJoint);
     out.r = oMi.rotation() * frame.placement.translation() + oMi.translation();
     out.J.setZero(3, model.nv);
     for (const pin::JointIndex j : model.supports[frame.parentJoint]) {
@@ -112,6 +115,9 @@ struct RigidBody::Impl {
       cm[i] = b.m;
       ch[i] = b.m * b.c;
       cI[i] = b.I + b.m * (b.c.squaredNorm() * Mat3::Identity() - b.c * b.c.transpose());
+      st.m[i] = cm[i];
+      st.h[i] = ch[i];
+      st.Io[i] = cI[i];
     }
     for (int i = nj - 1; i >= 1; --i) {
       const int p = bodies[static_cast<std::size_t>(i)].parent;
@@ -144,6 +150,8 @@ struct RigidBody::Impl {
         place(brace_fids[k], out.brace[k]);
       else
         out.brace[k].r = position(data, brace_fids[k]);
+      out.brace[k].joint =
+          static_cast<int>(model.frames[static_cast<std::size_t>(brace_fids[k])].parentJoint);
     }
     if (with_gravity) {
       const Vec3 g = model.gravity.linear();
@@ -214,9 +222,8 @@ struct RigidBody::Impl {
 
 RigidBody::RigidBody(const std::string& model_text, int hand_fid, int payload_fid,
                      const std::vector<int>& brace_fids)
-    : impl_(std::make_unique<Impl>()) {
+    : impl_(std::make_unique<Impl>(shared_model(model_text))) {
   Impl& s = *impl_;
-  load_model_text(s.model, model_text);
   const int nframes = static_cast<int>(s.model.nframes);
   auto check = [nframes](int fid, const std::string& name) {
     if (fid < 0 || fid >= nframes) {
@@ -247,9 +254,11 @@ RigidBody::RigidBody(const std::string& model_text, int hand_fid, int payload_fi
   }
   for (auto* vec : {&s.w, &s.vo, &s.dw, &s.ao, &s.F, &s.N, &s.ch}) vec->assign(nj, Vec3::Zero());
   s.cm.assign(nj, 0.0);
+  s.st.m.assign(nj, 0.0);
+  s.st.h.assign(nj, Vec3::Zero());
+  s.st.Io.assign(nj, Mat3::Zero());
+  s.st.gravity = s.model.gravity.linear();
   s.cI.assign(nj, Mat3::Zero());
-  s.data = pin::Data(s.model);
-  s.data_ref = pin::Data(s.model);
   s.hand_fid = hand_fid;
   s.payload_fid = payload_fid;
   s.brace_fids = brace_fids;
@@ -260,6 +269,8 @@ RigidBody::~RigidBody() = default;
 
 int RigidBody::nq() const { return impl_->model.nq; }
 int RigidBody::nv() const { return impl_->model.nv; }
+const ChainState& RigidBody::chain() const { return impl_->st; }
+
 Vec3 RigidBody::gravity() const { return impl_->model.gravity.linear(); }
 
 void RigidBody::compute(const Vec& q, const Vec& v, bool with_gravity, bool with_coriolis,

@@ -23,8 +23,34 @@
 
 namespace bracing {
 
+//! One joint of the kinematic tree at the current configuration, world frame (index 0: the
+//! universe): its body's mass, centre of mass and rotational inertia about it, the joint's motion
+//! subspace S = (sw, sv) (angular; linear part at the world origin), its velocity column and
+//! its parent joint.
+struct ChainJoint {
+  double m = 0.0;
+  Vec3 c = Vec3::Zero(), sv = Vec3::Zero(), sw = Vec3::Zero();
+  Mat3 I = Mat3::Zero();
+  int col = 0;
+  int parent = 0;
+};
+
+//! The world-frame state of the tree after RigidBody::compute() (what derivatives.hpp
+//! differentiates): per joint, the body twist (w, vo) and its spatial acceleration (dw, ao) at
+//! theta_ddot = 0 without gravity, every motion at the world origin, and each body's spatial
+//! inertia about the origin (mass m, first moment h = m c, I_O = I_c + m (|c|^2 1 - c c^T)).
+struct ChainState {
+  std::vector<ChainJoint> joints;
+  std::vector<Vec3> w, vo, dw, ao;
+  std::vector<double> m;
+  std::vector<Vec3> h;
+  std::vector<Mat3> Io;
+  Vec3 gravity = Vec3::Zero();  //!< g_w [m/s^2]
+};
+
 //! A frame's point kinematics at one state, world frame.
 struct PointTerms {
+  int joint = 0;           //!< the joint whose body carries the point
   Vec3 r = Vec3::Zero();   //!< position [m] (Eq. 3)
   Mat3X J;                 //!< linear LOCAL_WORLD_ALIGNED Jacobian (3, n) [m/rad] (Eq. 4)
   Vec3 a0 = Vec3::Zero();  //!< classical acceleration at theta_ddot = 0, J_dot theta_dot [m/s^2]
@@ -71,6 +97,9 @@ class RigidBody {
   //! The positions [m] of the hand and the brace points at q alone (forward kinematics into a
   //! Data of its own: the terms of compute() stay valid).
   void positions(const Vec& q, Vec3& hand, std::vector<Vec3>& brace);
+
+  //! The world-frame tree state of the last compute() (valid until the next one).
+  const ChainState& chain() const;
 
  private:
   struct Impl;

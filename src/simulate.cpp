@@ -148,7 +148,7 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
                    const std::function<void(double)>& progress) {
   RunResult res(pb);
   ClosedLoop loop(pb);
-  ClosedLoopOde ode(loop);
+  ClosedLoopOde ode(loop, settings.analytic_jacobian);
   Recorder& rec = res.rec;
   const Vec& t_out = pb.t_out;
   const double T = t_out[t_out.size() - 1];
