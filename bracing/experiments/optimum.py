@@ -25,6 +25,7 @@ from bracing.metrics import energy_between, hand_error
 from bracing.scenario import Scenario, load_scenario
 from bracing.simulation import Simulation
 from bracing.sweep.errors import SweepError
+from bracing.sweep.executors import thread_safe
 from bracing.sweep.points import SweepPoint
 
 __all__ = ["CENTERS", "FIELDS", "PAPER", "SetupPose", "SetupPoses", "check_sweep_inputs",
@@ -103,6 +104,7 @@ def sweep_row(outcome: PointOutcome) -> dict[str, Any]:
     }
 
 
+@thread_safe
 def evaluate_point(point: SweepPoint, scenario: str = "fig16_base",
                    overrides: tuple[str, ...] = (), engine: str = "native") -> dict[str, Any]:
     """Simulate one sweep point and return E*(T) and friends, or a status with the reason

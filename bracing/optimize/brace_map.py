@@ -27,7 +27,7 @@ from bracing.optimize.evaluate import DEFAULT_ENGINE
 from bracing.optimize.objective import ENERGY_KEY, TRACKING_KEY, Objective
 from bracing.optimize.search import SearchSettings, minimize
 from bracing.optimize.variables import Variable, check_variables
-from bracing.sweep.executors import Executor
+from bracing.sweep.executors import Executor, thread_safe
 
 __all__ = ["COLUMNS", "DEFAULT_CENTERS_Y_M", "DEFAULT_CENTER_Z_M", "DEFAULT_PAYLOADS_KG",
            "DEFAULT_SCENARIO", "DEFAULT_YD2_RANGE_M", "METADATA_KEY", "YD2_KEYS", "BraceMap",
@@ -64,6 +64,7 @@ class MapCell:
         return [f"target.center_m={c}", f"hand.initial_m={c}", f"payload_kg={self.payload_kg!r}"]
 
 
+@thread_safe
 def optimize_cell(cell: MapCell, scenario: str, overrides: Sequence[str], engine: str,
                   yd2_range_m: tuple[float, float], scan: int | None = None,
                   max_evaluations: int | None = None) -> dict[str, Any]:

@@ -17,6 +17,7 @@ from typing import Any
 
 from bracing.engines import ENGINES
 from bracing.evaluate import evaluate as evaluate_point
+from bracing.sweep.executors import thread_safe
 
 __all__ = ["DEFAULT_ENGINE", "ENGINES", "EvalPoint", "evaluate", "numeric_summary"]
 
@@ -49,6 +50,7 @@ def numeric_summary(summary: dict[str, Any]) -> dict[str, float | None]:
     return out
 
 
+@thread_safe
 def evaluate(point: EvalPoint, scenario: str, engine: str = DEFAULT_ENGINE) -> dict[str, Any]:
     """Simulate ``scenario`` with ``point.overrides``.
 

@@ -1,6 +1,7 @@
-"""Executors: run a point function over items on local processes or on a Dask cluster.
+"""Executors: run a point function over items on local threads or processes, or on a Dask
+cluster.
 
-Both executors are generators of ``(item, outcome)`` pairs in finishing order. An *item* is any
+The executors are generators of ``(item, outcome)`` pairs in finishing order. An *item* is any
 picklable object with a ``key`` string (a :class:`~bracing.sweep.SweepPoint`, or the points of
 another search); the *point function* is a top-level function of an importable module, called
 as ``point_fn(item, **extra_args) -> dict`` in a worker. An outcome is the function's dict (with
@@ -8,6 +9,9 @@ as ``point_fn(item, **extra_args) -> dict`` in a worker. An outcome is the funct
 raised, or an :class:`ExecutorFailure` when the executor itself could not run the item (such an
 item is not the function's fault and should not be stored).
 
+- :func:`run_threads`: a pool of threads of this process (on one machine the default for the
+  point functions marked :func:`thread_safe`, bracing's own; :func:`local_kind`): the native runs
+  release the GIL, so they overlap; no interpreter start-up, no pickling.
 - :func:`run_local`: a ``ProcessPoolExecutor`` of ``"spawn"``-ed workers that ignore Ctrl-C
   (the caller handles it) and exit when their parent dies. Spawn, not fork: the parent holds
   threads (tqdm's monitor, BLAS pools, Dask's event loop) and forking a threaded process can
@@ -16,9 +20,10 @@ item is not the function's fault and should not be stored).
 - :func:`run_dask`: one future per item on a ``dask.distributed`` scheduler, connected within
   :data:`DASK_CONNECT_TIMEOUT_S` seconds (Dask's own default waits 30 s).
 - :class:`Executor`: the choice between them for a search (``bracing optimize``, the brace
-  map): local processes, a Dask scheduler, or this process (a batch of one item, or one
+  map): local threads or processes, a Dask scheduler, or this process (a batch of one item, or one
   worker, runs here: it spares the start-up of a worker interpreter, about 1.5 s, for a 0.3 s
-  run). :func:`bracing.sweep.run_sweep` uses the two generators directly.
+  run). :func:`bracing.sweep.run_sweep` uses the generators directly (:func:`run_here` for the
+  local ones).
 
 Closing the generator early (``close()``, an exception in the consumer, Ctrl-C) cancels the
 pending items and stops the workers; the items already yielded are the caller's to keep.
@@ -150,6 +155,78 @@ def run_local(
         else:  # Ctrl-C, an error, or the consumer stopped: do not wait for running points
             executor.shutdown(wait=False, cancel_futures=True)
             _terminate_workers(executor)
+
+
+def run_threads(
+    todo: Sequence[ItemT],
+    point_fn: Callable[..., Mapping[str, Any]],
+    extra_args: Mapping[str, Any],
+    threads: int,
+) -> Iterator[tuple[ItemT, Outcome]]:
+    """Run ``point_fn`` on every item with a pool of ``threads`` threads of this process.
+
+    The point functions run as they are: their Python parts share the GIL, their native runs
+    (``bracing.engines.native`` releases the GIL inside a run) overlap. No interpreter start-up
+    and no pickling; robots are parsed once per process and models once per text. A point
+    function must not share mutable state between its calls (bracing's own do not: each run has
+    its own robot model, ``bracing.stages.robot.cached_robot``). A crash in native code ends this
+    process, not one worker (processes isolate it). Closing the generator early cancels the
+    items not started; the ones running finish first.
+    """
+    from concurrent.futures import ThreadPoolExecutor, as_completed
+
+    executor = ThreadPoolExecutor(max_workers=threads, thread_name_prefix="bracing-point")
+    try:
+        futures = {executor.submit(call_point, point_fn, p, extra_args): p for p in todo}
+        for future in as_completed(futures):
+            yield futures[future], future.result()
+    finally:
+        executor.shutdown(wait=True, cancel_futures=True)
+
+
+#: the kinds of local executor: a pool of threads of this process or spawned worker processes
+#: (which isolate a crash in native code, at the start-up of an interpreter each)
+LOCAL_KINDS = ("threads", "processes")
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def thread_safe(point_fn: F) -> F:
+    """Mark a point function as safe to run in threads side by side (it shares no mutable state
+    between its calls): the local executors then run it on a pool of threads by default."""
+    point_fn.bracing_thread_safe = True  # type: ignore[attr-defined]
+    return point_fn
+
+
+def local_kind(kind: str | None = None,
+               point_fn: Callable[..., Any] | None = None) -> str:
+    """The local executor kind: ``kind``, else the environment's ``BRACING_EXECUTOR``, else
+    ``"threads"`` for a point function marked :func:`thread_safe` (bracing's own) and
+    ``"processes"`` for any other.
+
+    Raises:
+        InvalidParameter: not one of :data:`LOCAL_KINDS`.
+    """
+    name = kind if kind is not None else os.environ.get("BRACING_EXECUTOR")
+    if name is None:
+        return "threads" if getattr(point_fn, "bracing_thread_safe", False) else "processes"
+    if name not in LOCAL_KINDS:
+        where = "executor" if kind is not None else "BRACING_EXECUTOR"
+        raise InvalidParameter(f"{where}: must be one of {', '.join(LOCAL_KINDS)}, got {name!r}")
+    return name
+
+
+def run_here(
+    todo: Sequence[ItemT],
+    point_fn: Callable[..., Mapping[str, Any]],
+    extra_args: Mapping[str, Any],
+    workers: int,
+    kind: str | None = None,
+) -> Iterator[tuple[ItemT, Outcome]]:
+    """:func:`run_threads` or :func:`run_local` on this machine, by :func:`local_kind`."""
+    if local_kind(kind, point_fn) == "threads":
+        return run_threads(todo, point_fn, extra_args, workers)
+    return run_local(todo, point_fn, extra_args, workers)
 
 
 def _terminate_workers(executor: Any) -> None:
@@ -299,16 +376,19 @@ class ExecutorError(BracingError):
 
 @dataclass(frozen=True)
 class Executor:
-    """Local processes (``workers``) or a Dask scheduler (``scheduler``), not both.
+    """Local workers (``workers``: threads or processes, ``kind``) or a Dask scheduler
+    (``scheduler``), not both.
 
     Attributes:
-        workers: local worker processes, >= 1; None: the number of CPUs. With 1 every run is
-            made in this process.
+        workers: local workers, >= 1; None: the number of CPUs. With 1 every run is made in this
+            process, in this thread.
         scheduler: ``tcp://HOST:PORT`` of a Dask scheduler; its workers must import ``bracing``.
+        kind: ``"threads"`` or ``"processes"`` (:data:`LOCAL_KINDS`); None: by :func:`local_kind`.
     """
 
     workers: int | None = None
     scheduler: str | None = None
+    kind: str | None = None
 
     def __post_init__(self) -> None:
         w = self.workers
@@ -320,6 +400,8 @@ class Executor:
             if w is not None:
                 raise InvalidParameter(
                     "--workers: applies to local processes only, not with --scheduler")
+        if self.kind is not None:
+            local_kind(self.kind)
 
     def run(self, items: Sequence[Any], point_fn: Callable[..., Mapping[str, Any]],
             extra_args: Mapping[str, Any]) -> Iterator[tuple[Any, dict[str, Any]]]:
@@ -340,7 +422,7 @@ class Executor:
             outcomes = ((item, call_point(point_fn, item, extra_args)) for item in items)
         else:
             n = min(self.workers or os.cpu_count() or 1, len(items))
-            outcomes = run_local(items, point_fn, extra_args, n)
+            outcomes = run_here(items, point_fn, extra_args, n, self.kind)
         try:
             for item, outcome in _reworded(outcomes):
                 if isinstance(outcome, ExecutorFailure):

@@ -1,7 +1,7 @@
 """Running a sweep: :func:`run_sweep` maps a point function over the points with an executor
-(:mod:`bracing.sweep.executors`: local processes or a Dask cluster) and writes one row per
-finished point to the store, under a progress bar. Ctrl-C or SIGTERM cancels the pending points
-and raises :class:`SweepInterrupted`.
+(:mod:`bracing.sweep.executors`: local threads or processes, or a Dask cluster) and writes one
+row per finished point to the store, under a progress bar. Ctrl-C or SIGTERM cancels the pending
+points and raises :class:`SweepInterrupted`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,9 @@ from bracing.sweep.executors import (
     _worker_init,
     call_point,
     connect_dask,
+    local_kind,
     run_dask,
+    run_here,
     run_local,
 )
 from bracing.sweep.points import SweepPoint, _check_unique, parse_scheduler
@@ -65,6 +67,7 @@ def run_sweep(
     retry_errors: bool = False,
     provenance: Provenance | Mapping[str, Any] | None = None,
     connect_timeout_s: float = DASK_CONNECT_TIMEOUT_S,
+    executor: str | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate ``point_fn`` on every point not yet in the store, writing each row as it finishes.
 
@@ -73,7 +76,8 @@ def run_sweep(
         point_fn: a top-level, importable function ``point_fn(point, **extra_args) -> dict``
             returning result fields and optionally ``status`` (default "ok") and ``reason``.
         store_path: the CSV store; points whose key it holds are not run again.
-        workers: local worker processes (default ``os.cpu_count()``); not with ``scheduler``.
+        workers: local workers, threads or processes by ``executor`` (default
+            ``os.cpu_count()``); not with ``scheduler``.
         scheduler: ``"tcp://HOST:PORT"`` (or ``"HOST:PORT"``) of a Dask scheduler to run the
             points on instead. The cluster's workers must be able to import ``point_fn``'s
             module.
@@ -89,6 +93,11 @@ def run_sweep(
             no record (the caller vouches that the store is its own); a store that has a record
             is then refused.
         connect_timeout_s: how long to wait for the Dask scheduler [s], > 0.
+        executor: the local workers' kind, ``"threads"`` or ``"processes"``; None:
+            ``BRACING_EXECUTOR``, else threads for a point function marked
+            :func:`~bracing.sweep.executors.thread_safe` (bracing's own) and processes for
+            others (:func:`~bracing.sweep.executors.local_kind`). Processes isolate a crash in
+            native code; threads start at once and need no pickling.
 
     Returns:
         One row per point, old and new, in the order of ``points``: ``key``, ``yd2_m``, ``yc_m``,
@@ -125,6 +134,8 @@ def run_sweep(
             f"`connect_timeout_s` must be a number of seconds > 0 and <= "
             f"{MAX_CONNECT_TIMEOUT_S:g}, got {connect_timeout_s!r}"
         )
+    if scheduler is None:
+        executor = local_kind(executor, point_fn)
     if provenance is not None and not isinstance(provenance, Provenance):
         provenance = Provenance(provenance)
     store = ResultStore(store_path, fields, provenance)
@@ -134,7 +145,7 @@ def run_sweep(
         try:
             failures = _run_todo(
                 points, point_fn, store, done, extra, fields, workers, scheduler, progress,
-                connect_timeout_s,
+                connect_timeout_s, executor,
             )
         except KeyboardInterrupt:
             raise
@@ -179,6 +190,7 @@ def _run_todo(
     scheduler: str | None,
     progress: bool,
     connect_timeout_s: float,
+    executor: str | None = None,
 ) -> list[str]:
     """Run the points missing from ``done``, append their rows, add them to ``done``; return
     the messages of the points the executor could not run."""
@@ -211,7 +223,7 @@ def _run_todo(
                 outcomes = run_dask(todo, point_fn, extra, scheduler, client=client)
             elif todo:
                 n_workers = min(workers or os.cpu_count() or 1, len(todo))
-                outcomes = run_local(todo, point_fn, extra, n_workers)
+                outcomes = run_here(todo, point_fn, extra, n_workers, executor)
             for point, outcome in outcomes:
                 if isinstance(outcome, ExecutorFailure):
                     failures.append(f"{point.key}: {outcome.message}")
