@@ -6,15 +6,22 @@
 Runs: fig4 braced and free; lift-off with "continue" and with "stop"; a Painleve stop; two
 braces; the UR5 (a spatial arm, weighted inverse); the Panda (locked joints); the online brace
 with the estimator and a payload step; saturation at voltage limits, with a current loop; the
-free law with gravity compensation; every debug entry point of bracing._native.probes (rhs,
-jacobian, impact, body_terms, ode_test); a bad input that the core refuses and a dict with a key
-the binding's table does not know. Prints one line per case.
+free law with gravity compensation; a 12-link chain (the inverse of M above the unrolled sizes);
+the finite-difference Jacobian of the route before; run_many on two threads; every debug entry
+point of bracing._native.probes (rhs, jacobian, linearize, derivative_terms, impact, body_terms,
+ode_test); a bad input that the core refuses and a dict with a key the binding's table does not
+know. Prints one line per case.
 """
 
 from __future__ import annotations
 
+import json
+import tempfile
+from pathlib import Path
+
 import numpy as np
 
+from bracing.arms import planar_arm_urdf
 from bracing.engines import native, probes
 from bracing.errors import BracingError
 from bracing.scenario import load_scenario
@@ -49,16 +56,31 @@ def main() -> None:
         s = native.run(pb)
         print(f"{name} {sets}: {s.steps} steps, stop {s.stop_reason}, "
               f"E {float(np.sum(s.energy_in[-1])):.6g} J")
+    with tempfile.TemporaryDirectory() as tmp:
+        urdf = Path(tmp) / "chain12.urdf"
+        urdf.write_text(planar_arm_urdf(masses=[1 / 3] * 12, lengths=[1 / 6] * 12))
+        chain = Simulation(load_scenario("fig4_free", [f"robot={json.dumps(str(urdf))}",
+                                                       "duration_s=0.3"])).problem()
+    s = native.run(chain)
+    print(f"12-link chain: {s.steps} steps, stop {s.stop_reason}")
+    fig4 = Simulation(load_scenario("fig4_braced", ["duration_s=0.5"])).problem()
+    s = native.run(fig4, jacobian="fd")
+    print(f"finite-difference Jacobian: {s.steps} steps, {s.evaluations} evaluations")
+    many = native.run_many([fig4, chain, fig4], threads=2)
+    print(f"run_many on 2 threads: {[r.steps for r in many]} steps")
     pb = Simulation(load_scenario("fig4_braced", ["duration_s=0.1"])).problem()
     _, ny = probes.state_size(pb)
     y = np.zeros(ny)
     y[: pb.n] = pb.theta0
     out = probes.rhs(pb, 0.0, y, [0], [0])
     jac = probes.jacobian(pb, 0.0, y, [0], [0])
+    lin = probes.linearize(pb, 0.0, y, [0], [0])
+    der = probes.derivative_terms(pb, pb.q_of(pb.theta0), np.ones(pb.n), np.ones(pb.n), 0.5)
     after = probes.impact(pb, 0.0, y, [0])
     body = probes.body_terms(pb, pb.q_of(pb.theta0), np.ones(pb.n))
     ode = probes.ode_test(-np.eye(2), np.ones(2), 1.0, np.ones(2), np.linspace(0.0, 1.0, 5))
     print(f"debug entry points: |f| {np.linalg.norm(out['f']):.4g}, J {jac['fd'].shape}, "
+          f"exact J {lin['J'].shape}, d tau/dq {der['dtau_dq'].shape}, "
           f"impact {after.shape}, M {body['M'].shape}, ode_test {ode['steps']} steps")
     try:
         probes.rhs(pb, 0.0, np.zeros(3), [0], [0])

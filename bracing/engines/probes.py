@@ -1,7 +1,8 @@
 """The native core's debug entry points (``bracing._native.probes``, ``src/probes.cpp``): one
-right-hand side of the closed loop, its Jacobian, the plastic impact, the rigid-body terms and the
-integrator alone on a linear test ODE. They serve the tests (tests/test_native*.py) and
-tools/memcheck_native.py; a run goes through :func:`bracing.engines.native.run` only.
+right-hand side of the closed loop, its Jacobian (exact, and by finite differences), the plastic
+impact, the rigid-body terms and their derivatives, and the integrator alone on a linear test
+ODE. They serve the tests (tests/test_native*.py) and tools/memcheck_native.py; a run goes through
+:func:`bracing.engines.native.run` only.
 
 Each takes a :class:`~bracing.problem.Problem` (parsed by the same table as a run) and raises
 :class:`~bracing.errors.InvalidParameter` with the core's one-line message on bad input.
@@ -40,11 +41,35 @@ def rhs(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int],
 
 def jacobian(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int],
              control: Sequence[int]) -> dict[str, np.ndarray]:
-    """The Jacobian the integrator uses: "fd", (ny, nd) by finite differences in every dynamic
-    state, and "current", (ny, n) the analytic columns of the currents that replace the
-    finite differences at a step's end."""
+    """The Jacobian of the finite-difference route (``jacobian="fd"``): "fd", (ny, nd) by finite
+    differences in every dynamic state, and "current", (ny, n) the analytic columns of the
+    currents that replace the finite differences at a step's end (the exact one is
+    :func:`linearize`)."""
     return dict(_call(_probes().jacobian, problem.to_native(), float(t),
                       np.ascontiguousarray(y, dtype=float), list(contact), list(control)))
+
+
+def linearize(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int],
+              control: Sequence[int]) -> dict[str, np.ndarray]:
+    """The exact Jacobian the integrator uses (src/linearize.cpp) at (t [s], y): "J" (ny, nd)
+    d f/dy over the dynamic states, "ft" (ny,) d f/dt, "Gz" and "dzdt" the same for the outputs
+    z = (v (n), f_n of the contact set), with "f" and "z" of that evaluation."""
+    return dict(_call(_probes().linearize, problem.to_native(), float(t),
+                      np.ascontiguousarray(y, dtype=float), list(contact), list(control)))
+
+
+def derivative_terms(problem: Problem, q: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
+                     payload_kg: float) -> dict[str, Any]:
+    """The core's rigid-body derivatives (src/derivatives.hpp) at Pinocchio's q (nq,), theta_dot
+    and theta_ddot (n,) with a point mass ``payload_kg`` at the payload frame: "dtau_dq",
+    "dtau_dv" of tau = RNEA(q, theta_dot, theta_ddot) with gravity, "dMa_dq", "dg_dq", the
+    payload-0 arm's "CTv" = C_0^T theta_dot with "CTv_dq", "CTv_dv", and for "hand", "payload"
+    and each of "brace" the point terms "Jv_dq" = d(J theta_dot)/dq, "Ja_dq" = d(J theta_ddot)/dq,
+    "a0_dq" = d(drift)/dq and "JtF_dq" = d(J^T F)/dq for F = (1, 2, 3)."""
+    return dict(_call(_probes().derivative_terms, problem.to_native(),
+                      np.ascontiguousarray(q, dtype=float),
+                      np.ascontiguousarray(dtheta, dtype=float),
+                      np.ascontiguousarray(ddtheta, dtype=float), float(payload_kg)))
 
 
 def impact(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int]) -> np.ndarray:
