@@ -81,6 +81,7 @@ nanobind_add_module(_native NOMINSIZE
   src/rigid_body.cpp
   src/constraint.cpp
   src/motor.cpp
+  src/spd.cpp
   src/dynamics.cpp
   src/control.cpp
   src/estimator.cpp

@@ -252,7 +252,8 @@ void ClosedLoop::current_columns(const Vec& y, Mat& out) {
       dfn = -rel_plant_.A_lu.solve(Mat(dfn));
     G.noalias() += rel_plant_.WT * dfn;
   }
-  out.middleRows(n, n).noalias() = plant_.Minv * G;                          // Eq. 20
+  plant_.Minv.apply(G, dfn_cols_);
+  out.middleRows(n, n) = dfn_cols_;                                           // Eq. 20
   for (int k = 0; k < n; ++k) out(2 * n + k, k) = (dv_di_[k] - pb.R[k]) / pb.L[k];  // Eq. 21
   if (pb.estimator) out.middleRows(i_phat, n) = G;
   const int qo = nd;

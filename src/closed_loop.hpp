@@ -105,7 +105,7 @@ class ClosedLoop {
   std::vector<Vec3> b_, bdot_;
   Vec q_, fn_, tau_m_, ddtheta_, dtheta_, cur_, tau_, v_, dv_di_, tau_c_, scratch_;
   ControlScratch control_scratch_;
-  Mat G_, dfn_;
+  Mat G_, dfn_, dfn_cols_;
   Vec3 hand_r_ = Vec3::Zero();
   std::vector<Vec3> brace_r_;
   bool needs_payload_ = true;  //!< a payload mass or an estimate (else J_P, a_P0 are not needed)

@@ -44,7 +44,7 @@ void constraint_terms(const Problem& pb, const BodyTerms& body, const Vec& dthet
 }
 
 void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::vector<int>& set,
-                    const Mat& Minv, const void* factor, long stamp, const Vec& bias,
+                    const SpdInverse& Minv, const void* factor, long stamp, const Vec& bias,
                     ForceRelation& out) {
   const int s = static_cast<int>(set.size()), n = pb.n;
   if (out.factor != factor || out.stamp != stamp || out.set != set) {
@@ -53,7 +53,8 @@ void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::ve
     out.Cq.resize(s, n);
     for (int j = 0; j < s; ++j) out.Cq.row(j) = kin.Cq.row(set[j]);
     out.BT.resize(n, s);
-    out.BT.noalias() = Minv * out.Cq.transpose();
+    out.CqT = out.Cq.transpose();
+    Minv.apply(out.CqT, out.BT);
     out.Mc.resize(s, s);
     out.Mc.noalias() = out.Cq * out.BT;
     out.BBt.resize(s, s);

@@ -9,6 +9,7 @@
 
 #include "problem.hpp"
 #include "rigid_body.hpp"
+#include "spd.hpp"
 
 namespace bracing {
 
@@ -52,14 +53,14 @@ struct ForceRelation {
   const void* factor = nullptr;
   long stamp = -1;
   // scratch (kept to avoid allocations in the hot path)
-  Mat Jt_T, BJt;
+  Mat Jt_T, BJt, CqT;
   Vec drift_total;
 };
 
 //! ``Minv``: M^-1; ``factor`` and ``stamp`` identify it (PayloadArm's address and stamp), so
 //! that the configuration part is computed only when M or the set changed.
 void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::vector<int>& set,
-                    const Mat& Minv, const void* factor, long stamp, const Vec& bias,
+                    const SpdInverse& Minv, const void* factor, long stamp, const Vec& bias,
                     ForceRelation& out);
 
 //! f_n [N] = A^-1 (a - B tau) (Eq. 1).

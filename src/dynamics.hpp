@@ -10,21 +10,15 @@
 #include "constraint.hpp"
 #include "problem.hpp"
 #include "rigid_body.hpp"
+#include "spd.hpp"
 
 namespace bracing {
-
-//! M^-1 of a symmetric positive definite M (n, n) by its Cholesky factor M = L L^T: L^-1 by
-//! forward substitution, then M^-1 = L^-T L^-1. Plain loops: for the few joints of an arm this
-//! costs half of Eigen's dynamic-size LLT and its triangular solves, and every later use of M^-1
-//! (B^T = M^-1 Cq^T, theta_ddot, the Jacobian's current columns) is a product. Returns false when
-//! M is not positive definite. ``L`` is scratch.
-bool spd_inverse(const Mat& M, Mat& Minv, Mat& L);
 
 //! The arm with the payload m [kg]: M, nle, bias = nle + D theta_dot and M^-1.
 struct PayloadArm {
   double m = 0.0;
   Mat M;                 //!< (n, n) [kg m^2]
-  Mat Minv;              //!< (n, n) M^-1 [1/(kg m^2)]
+  SpdInverse Minv;       //!< M^-1 [1/(kg m^2)] for the products with it (spd.hpp)
   Vec nle;               //!< (n,) h + g [N m]
   Vec bias;              //!< (n,) nle + D theta_dot [N m]
 
@@ -36,9 +30,6 @@ struct PayloadArm {
   //! of the last build, so M and its factor stay when m does too.
   bool build(const BodyTerms& body, const Vec3& g_w, double m, const Vec& D, const Vec& dtheta,
              bool same_configuration = false);
-
- private:
-  Mat L_;
 };
 
 //! g(m) [N m] of the payload-m arm (needs body.g0).

@@ -34,7 +34,7 @@ struct ClosedLoop::Lin {
   InertiaTree tree_p, tree_c, tree_0;
   PassScratch ps;
   Mat A1, A2, G, Gl, R1, R2, dWf, dF, Y, dthdd, dp, dg, dz, dw, dXl, rhs, dlam, dtau, dvolt,
-      cur_cols, zc, dph, dr0;
+      cur_cols, zc, dph, dr0, MG;
   Vec fnd, zr, z, a2, u, ut, xk, phi, r, cT, invL;
   Row row, row2;
 };
@@ -168,7 +168,7 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
   } else {
     L.dF.resize(0, T);
   }
-  L.dthdd.noalias() = plant_.Minv * L.Y;  // (n, T)
+  plant_.Minv.apply(L.Y, L.dthdd);  // (n, T)
 
   // ------------------------------------------------------------------ placement rates
   L.dbdot.resize(p);
@@ -238,13 +238,13 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
   } else {
     const ForceRelation& rel = *ctrl_rel_;
     const int sk = rel.size();
-    const Mat& Minv = ctrl.Minv;
+    const SpdInverse& Minv = ctrl.Minv;
     // z = M^-1 (bias - W f_nd - p); dg = d(bias - W f_nd - p) - dM z
     L.fnd.resize(sk);
     for (int j = 0; j < sk; ++j) L.fnd[j] = pb.fn_desired_N[rel.set[j]];
     L.zr = ctrl.bias - p_;
     L.zr.noalias() -= rel.WT * L.fnd;
-    L.z.noalias() = Minv * L.zr;
+    Minv.apply(L.zr, L.z);
     L.dg = -L.dp;
     if (same_tree) {
       // d RNEA(a = -z) = d RNEA(a = thdd) + d(M (-z - thdd))/dq
@@ -272,7 +272,7 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
       L.dg.noalias() += (pb.friction_K[k] * L.fnd[j]) * (bt_.brace[k].J.transpose() * L.ds[k]);
     }
     L.dg.middleCols(cq, n) += L.G;
-    L.dz.noalias() = Minv * L.dg;  // (n, T)
+    Minv.apply(L.dg, L.dz);  // (n, T)
     // dw = dCq z + Cq dz - d drift_total
     L.dw.noalias() = rel.Cq * L.dz;
     for (int j = 0; j < sk; ++j) {
@@ -309,8 +309,13 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
       }
     }
     L.dXl.setZero(n, T);
-    L.dXl.middleCols(cq, n).noalias() = Minv * L.G;
-    if (needs_payload_) L.dXl.col(cmc).noalias() = -dmc * (Minv * (JP.transpose() * (JP * L.u)));
+    Minv.apply(L.G, L.MG);
+    L.dXl.middleCols(cq, n) = L.MG;
+    if (needs_payload_) {
+      L.xk = JP.transpose() * (JP * L.u);
+      Minv.apply(L.xk, L.ut);
+      L.dXl.col(cmc) = -dmc * L.ut;
+    }
     if (pb.weighted_inverse) {
       // tau = p + Cq^T mu, M_c mu = w: d mu = M_c^-1 (dw - dCq u - Cq dX mu)
       L.rhs = L.dw;
@@ -331,7 +336,7 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
       // tau = p + X lam, (X^T X) lam = w: d lam = (X^T X)^-1 (dw - dX^T u - X^T dX lam)
       L.rhs = L.dw;
       L.rhs.noalias() -= X.transpose() * L.dXl;
-      L.ut.noalias() = Minv * L.u;  // dx_k . u = ut^T (dCq_k^T - dM x_k)
+      Minv.apply(L.u, L.ut);  // dx_k . u = ut^T (dCq_k^T - dM x_k)
       for (int j = 0; j < sk; ++j) {
         const int k = rel.set[j];
         L.G.setZero(n, n);
