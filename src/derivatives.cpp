@@ -119,19 +119,28 @@ void jtf_dq(const ChainState& chain, const PointPath& pt, const Vec3& F, double 
 
 void InertiaTree::build(const ChainState& chain, const PointMass& payload) {
   const std::size_t N = chain.joints.size();
-  m = chain.m;
-  h = chain.h;
-  Io = chain.Io;
-  if (payload.m != 0.0 && payload.joint > 0) {
+  const bool point = payload.m != 0.0 && payload.joint > 0;
+  if (point) {  // the payload's body with the point mass, the others as the chain's
+    own_m = chain.m;
+    own_h = chain.h;
+    own_Io = chain.Io;
     const std::size_t b = static_cast<std::size_t>(payload.joint);
     const Vec3& r = payload.r;
-    m[b] += payload.m;
-    h[b] += payload.m * r;
-    Io[b] += payload.m * (r.squaredNorm() * Mat3::Identity() - r * r.transpose());
+    own_m[b] += payload.m;
+    own_h[b] += payload.m * r;
+    own_Io[b] += payload.m * (r.squaredNorm() * Mat3::Identity() - r * r.transpose());
   }
-  mc = m;
-  hc = h;
-  Ioc = Io;
+  m_ = point ? &own_m : &chain.m;
+  h_ = point ? &own_h : &chain.h;
+  Io_ = point ? &own_Io : &chain.Io;
+  mc.resize(N);
+  hc.resize(N);
+  Ioc.resize(N);
+  for (std::size_t i = 0; i < N; ++i) {
+    mc[i] = (*m_)[i];
+    hc[i] = (*h_)[i];
+    Ioc[i] = (*Io_)[i];
+  }
   for (std::size_t i = N - 1; i >= 1; --i) {
     const std::size_t p = static_cast<std::size_t>(chain.joints[i].parent);
     if (p == 0) continue;
@@ -164,7 +173,7 @@ void static_derivative(const ChainState& chain, const InertiaTree& T, const Vec*
     }
     s.wA[i] = wA;
     s.vA[i] = vA;
-    s.F[i] = inertia(T.m[i], T.h[i], T.Io[i], {wA, vA});
+    s.F[i] = inertia(T.m(i), T.h(i), T.Io(i), {wA, vA});
   }
   for (std::size_t i = N - 1; i >= 1; --i) {
     const std::size_t p = static_cast<std::size_t>(chain.joints[i].parent);
@@ -222,9 +231,9 @@ void rnea_derivatives(const ChainState& chain, const InertiaTree& T, const Vec* 
     }
     s.wA[i] = wA;
     s.vA[i] = vA;
-    const double m = T.m[i];
-    const Vec3& h = T.h[i];
-    const Mat3& Io = T.Io[i];
+    const double m = T.m(i);
+    const Vec3& h = T.h(i);
+    const Mat3& Io = T.Io(i);
     const Vec3& w = chain.w[i];
     const Vec3& vo = chain.vo[i];
     const Force mom = inertia(m, h, Io, {w, vo});
@@ -292,7 +301,7 @@ void coriolis_t_derivatives(const ChainState& chain, const InertiaTree& T, Vec& 
   s.SH.resize(N);
   s.BS.resize(N);  // I^c Z
   for (std::size_t i = 1; i < N; ++i)
-    s.H[i] = inertia(T.m[i], T.h[i], T.Io[i], {chain.w[i], chain.vo[i]});
+    s.H[i] = inertia(T.m(i), T.h(i), T.Io(i), {chain.w[i], chain.vo[i]});
   for (std::size_t i = N - 1; i >= 1; --i) {
     const std::size_t p = static_cast<std::size_t>(chain.joints[i].parent);
     if (p != 0) s.H[p] = s.H[p] + s.H[i];

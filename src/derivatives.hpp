@@ -64,11 +64,23 @@ struct PointMass {
 //! (m, h = m c, I_O about the origin) and the subtree composites, and I^c_k S_k per joint. Built
 //! once per configuration and payload; the passes below read it.
 struct InertiaTree {
-  std::vector<double> m, mc;
-  std::vector<Vec3> h, hc;
-  std::vector<Mat3> Io, Ioc;
+  std::vector<double> mc;
+  std::vector<Vec3> hc;
+  std::vector<Mat3> Ioc;
   std::vector<Force> IS;  //!< I^c_k S_k
   void build(const ChainState& chain, const PointMass& payload);
+  // the bodies' own (m, h, I_O): the chain's, or a copy with the point mass
+  double m(std::size_t i) const { return (*m_)[i]; }
+  const Vec3& h(std::size_t i) const { return (*h_)[i]; }
+  const Mat3& Io(std::size_t i) const { return (*Io_)[i]; }
+
+ private:
+  std::vector<double> own_m;
+  std::vector<Vec3> own_h;
+  std::vector<Mat3> own_Io;
+  const std::vector<double>* m_ = nullptr;
+  const std::vector<Vec3>* h_ = nullptr;
+  const std::vector<Mat3>* Io_ = nullptr;
 };
 
 //! Work arrays of the passes (no allocation after the first call).

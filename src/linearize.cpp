@@ -25,7 +25,8 @@ using Row = Eigen::RowVectorXd;
 struct ClosedLoop::Lin {
   PointPath hand, payload;
   std::vector<PointPath> brace;
-  std::vector<Mat3X> Jv;        // d(J qd)/dq of each control-set brace point (3, n)
+  std::vector<Mat3X> Jv, D0;    // d(J qd)/dq and d a0/dq of each control-set brace point (3, n)
+  std::vector<Mat> Gn;          // d(J^T n)/dq of each control-set brace point (n, n)
   std::vector<M3T> dr, ds;      // d rdot_k, d s_k (3, T)
   std::vector<Mat> Dx;          // d(M x_k)/dq of the controller's columns x_k (Moore-Penrose)
   Mat3X Jv_h, Jv_P, t3, a3;
@@ -97,6 +98,8 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
   }
   L.brace.resize(p);
   L.Jv.resize(p);
+  L.D0.resize(p);
+  L.Gn.resize(p);
   L.dr.resize(p);
   L.ds.resize(p);
   const double w2 = pb.slip_width_mps * pb.slip_width_mps;
@@ -104,6 +107,7 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
     const PointTerms& pt = bt_.brace[k];
     point_path(ch, pt.joint, pt.r, L.brace[k]);
     jx_dq(ch, L.brace[k], dth, L.Jv[k]);
+    drift_dq(ch, L.brace[k], dth, L.D0[k]);  // d a0/dq: the plant's and the controller's
     M3T& dr = L.dr[k];
     dr.setZero(3, T);
     dr.middleCols(cq, n) = L.Jv[k];
@@ -138,8 +142,7 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
       L.dWf.noalias() -= (pb.friction_K[k] * f) * (pt.J.transpose() * L.ds[k]);
       // the classical acceleration of the point at thdd: d(J thdd)/dq + d a0/dq, 2 d(J qd)/dq
       jx_dq(ch, L.brace[k], ddtheta_, L.a3);
-      drift_dq(ch, L.brace[k], dth, L.t3);
-      L.a3 += L.t3;
+      L.a3 += L.D0[k];
       auto r2 = L.R2.row(j);
       r2.noalias() = (-2.0 * pb.baumgarte_alpha) * (nk.transpose() * L.dr[k]);
       r2.segment(cq, n).noalias() -= nk.transpose() * L.a3;
@@ -281,8 +284,7 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
       auto wr = L.dw.row(j);
       jx_dq(ch, L.brace[k], L.z, L.t3);
       wr.segment(cq, n).noalias() += nk.transpose() * L.t3;
-      drift_dq(ch, L.brace[k], dth, L.t3);
-      wr.segment(cq, n).noalias() -= nk.transpose() * L.t3;
+      wr.segment(cq, n).noalias() -= nk.transpose() * L.D0[k];
       wr.segment(cq, n).noalias() -= (pb.baumgarte_beta * pb.baumgarte_beta) * (nk.transpose() * bt_.brace[k].J);
       wr.segment(cv, n).noalias() -= 2.0 * (nk.transpose() * L.Jv[k]);
       wr.noalias() -= (2.0 * pb.baumgarte_alpha) * (nk.transpose() * L.dr[k]);
@@ -294,7 +296,9 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
     L.Gl.setZero(n, n);
     for (int j = 0; j < sk; ++j) {
       const int k = rel.set[j];
-      jtf_dq(ch, L.brace[k], lam[j] * pb.normals[k], 1.0, L.Gl);
+      L.Gn[k].setZero(n, n);
+      jtf_dq(ch, L.brace[k], pb.normals[k], 1.0, L.Gn[k]);
+      L.Gl.noalias() += lam[j] * L.Gn[k];
     }
     L.G = L.Gl;
     if (pb.weighted_inverse) {
@@ -339,9 +343,7 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
       Minv.apply(L.u, L.ut);  // dx_k . u = ut^T (dCq_k^T - dM x_k)
       for (int j = 0; j < sk; ++j) {
         const int k = rel.set[j];
-        L.G.setZero(n, n);
-        jtf_dq(ch, L.brace[k], pb.normals[k], 1.0, L.G);
-        L.G -= L.Dx[j];
+        L.G = L.Gn[k] - L.Dx[j];
         L.rhs.row(j).segment(cq, n).noalias() -= L.ut.transpose() * L.G;
         if (needs_payload_) L.rhs(j, cmc) += dmc * (JP * L.ut).dot(JP * X.col(j));
       }

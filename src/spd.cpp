@@ -43,6 +43,30 @@ bool spd_inverse_fixed(const Mat& M, Mat& Minv) {
   return true;
 }
 
+//! X = A B for A (N, N) column-major, every column of B (N, c) a fixed-size product.
+template <int N>
+void apply_fixed(const Mat& A, const double* B, Eigen::Index cols, double* X) {
+  const Eigen::Map<const Eigen::Matrix<double, N, N>> a(A.data());
+  for (Eigen::Index c = 0; c < cols; ++c)
+    Eigen::Map<Eigen::Matrix<double, N, 1>>(X + N * c).noalias() =
+        a * Eigen::Map<const Eigen::Matrix<double, N, 1>>(B + N * c);
+}
+
+//! X = A B for the sizes of an arm (A n x n, n <= kExplicitMax); false for others.
+bool apply_small(const Mat& A, const double* B, Eigen::Index cols, double* X) {
+  switch (A.rows()) {
+    case 1: apply_fixed<1>(A, B, cols, X); return true;
+    case 2: apply_fixed<2>(A, B, cols, X); return true;
+    case 3: apply_fixed<3>(A, B, cols, X); return true;
+    case 4: apply_fixed<4>(A, B, cols, X); return true;
+    case 5: apply_fixed<5>(A, B, cols, X); return true;
+    case 6: apply_fixed<6>(A, B, cols, X); return true;
+    case 7: apply_fixed<7>(A, B, cols, X); return true;
+    case 8: apply_fixed<8>(A, B, cols, X); return true;
+    default: return false;
+  }
+}
+
 }  // namespace
 
 bool SpdInverse::factor(const Mat& M) {
@@ -130,7 +154,8 @@ const Mat& SpdInverse::matrix() const {
 
 void SpdInverse::apply(const Vec& b, Vec& x) const {
   if (have_inv_) {
-    x.noalias() = inv_ * b;
+    x.resize(n_);
+    if (!apply_small(inv_, b.data(), 1, x.data())) x.noalias() = inv_ * b;
     return;
   }
   x = b;
@@ -138,6 +163,11 @@ void SpdInverse::apply(const Vec& b, Vec& x) const {
 }
 
 void SpdInverse::apply(const Mat& B, Mat& X) const {
+  if (n_ <= kExplicitMax && have_inv_) {
+    X.resize(n_, B.cols());
+    apply_small(inv_, B.data(), B.cols(), X.data());
+    return;
+  }
   if (have_inv_ || B.cols() > 4) {
     X.noalias() = matrix() * B;
     return;
