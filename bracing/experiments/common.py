@@ -1,4 +1,5 @@
-"""Running many scenarios: in this process or in parallel processes, with progress."""
+"""Running many scenarios: in this process, or in parallel on threads (the default: the native
+runs release the GIL) or processes (``BRACING_EXECUTOR=processes``), with progress."""
 
 from __future__ import annotations
 
@@ -6,11 +7,12 @@ import multiprocessing as mp
 import os
 import sys
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 
 from bracing.result import SimulationResult
 from bracing.scenario import Scenario
 from bracing.simulation import simulate
+from bracing.sweep.executors import thread_safe
 
 
 def default_workers() -> int:
@@ -18,6 +20,7 @@ def default_workers() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+@thread_safe
 def _run(scenario: Scenario, engine: str | None = None) -> SimulationResult:
     return simulate(scenario, engine=engine)
 
@@ -34,7 +37,9 @@ def run_scenarios(
 
     Args:
         scenarios: the scenarios.
-        workers: processes (1 runs here, in order); default every core.
+        workers: parallel runs (1 runs here, in order); default every core. They run on
+            threads of this process, or on processes with ``BRACING_EXECUTOR=processes``
+            (:func:`bracing.sweep.executors.local_kind`).
         label: what the progress bar calls them.
         progress: draw a progress bar on stderr.
         on_done: called with (index, result) as each run finishes.
@@ -54,9 +59,15 @@ def run_scenarios(
                     on_done(k, out[k])  # type: ignore[arg-type]
                 bar.update()
         else:
-            # forkserver: children start clean (no inherited threads or meshcat servers)
-            ctx = mp.get_context("forkserver")
-            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+            from bracing.sweep.executors import local_kind
+
+            pool: Executor
+            if local_kind(None, _run) == "threads":
+                pool = ThreadPoolExecutor(max_workers=workers, thread_name_prefix="bracing-run")
+            else:  # forkserver: children start clean (no inherited threads or meshcat servers)
+                pool = ProcessPoolExecutor(max_workers=workers,
+                                           mp_context=mp.get_context("forkserver"))
+            with pool:
                 futs = {pool.submit(_run, sc, engine): k for k, sc in enumerate(scenarios)}
                 for fut in as_completed(futs):
                     k = futs[fut]
