@@ -4,15 +4,17 @@ For ``fig4_braced``, ``fig4_free`` and ``ur5_table_braced``: wall time of ``Simu
 (min and median of the repeats; the scenario and the model are built once), the engine's own
 time, steps, right-hand-side evaluations, Jacobians and µs per evaluation, for
 
-- ``native``: the C++ core (bracing.engines.native: RODAS4, exact finite-difference Jacobian);
+- ``native``: the C++ core (bracing.engines.native: RODAS4 with the closed loop's exact Jacobian);
 - ``python``: the numpy reference engine (bracing.engines.python: our Dormand-Prince 5(4));
 - ``before``: the simulator before the native core (DP5 on a numba kernel), run from a temporary
   git worktree of commit ``BEFORE`` in a subprocess of this interpreter (needs numba; skipped
   with a note when it is missing or the commit is not in this clone),
 
 with the ratios to the native engine. Then the time of ``bracing simulate fig4_braced --json`` as
-a subprocess (start-up included). The issue's targets (2-core machine): fig4_braced <= 25 ms
-median of 5, fig4_free <= 15 ms, ur5_table_braced <= 60 ms, the CLI command <= 1 s.
+a subprocess (start-up included). The targets (2-core machine, issue 18): fig4_braced and
+fig4_free <= 15 ms median of 5, ur5_table_braced <= 40 ms, the CLI command <= 1 s.
+(benchmarks/bench_engines.py puts the exact and the finite-difference Jacobian, MuJoCo and the
+chains side by side.)
 
 Run: ``.venv/bin/python benchmarks/bench_simulate.py [--repeat 5] [--scenarios a,b] [--no-cli]``
 """
@@ -36,7 +38,7 @@ from bracing.scenario import load_scenario
 from bracing.simulation import Simulation
 
 SCENARIOS = ("fig4_braced", "fig4_free", "ur5_table_braced")
-TARGET_MS = {"fig4_braced": 25.0, "fig4_free": 15.0, "ur5_table_braced": 60.0}
+TARGET_MS = {"fig4_braced": 15.0, "fig4_free": 15.0, "ur5_table_braced": 40.0}
 #: the last landed commit before the native core and the numpy engine
 BEFORE = "a1dfcac"
 REPO = Path(__file__).resolve().parent.parent
