@@ -62,7 +62,6 @@ class ClosedLoopOde : public OdeSystem {
     J.resize(loop.ny, loop.nd);
     yp_ = y;
     fp_.resize(y.size());
-    cached_ = t == cache_t_ && cache_y_.size() == y.size() && cache_y_ == y;
     if (cached_) Gz_.resize(z_end_.size(), loop.nd);
     int used = 0;
     for (int j = 0; j < loop.nd; ++j) {

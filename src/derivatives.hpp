@@ -40,7 +40,7 @@ void point_path(const ChainState& chain, int joint, const Vec3& r, PointPath& pt
 
 //! d(J x)/dq (3, n) of the point for a fixed x (n,) [per velocity column]: the columns of
 //! J's directional derivative, d/dq_k (J x) = (sum_{j<k} x_j sw_j) x u_k + sw_k x (sum_{j>=k} x_j u_j).
-//! Written into ``out`` (3, n), zero outside the path; ``add``: added, scaled by ``scale``.
+//! Written into ``out`` (3, n), zero outside the path.
 void jx_dq(const ChainState& chain, const PointPath& pt, const Vec& x, Mat3X& out);
 
 //! d a0/dq (3, n) of the point's classical drift a0 = J_dot qd at the chain's velocities:

@@ -1,7 +1,7 @@
-// The exact Jacobian of the closed loop (ClosedLoop::linearize): every term of System::eval()
+// The exact Jacobian of the closed loop (ClosedLoop::linearize): every term of ClosedLoop::eval()
 // differentiated by hand, forward mode, over the tangent columns
 //   [theta (n) | theta_dot (n) | m_hat (estimator) | b (3 per online brace) | t]
-// (the currents' columns are System::current_columns(), the observer state p_hat enters
+// (the currents' columns are ClosedLoop::current_columns(), the observer state p_hat enters
 // linearly). The rigid-body derivatives are derivatives.hpp's; the plant is differentiated as
 // the KKT system of Eq. 1 and 20,
 //   M thdd - W f = K_m i - bias,  Cq thdd = -drift_total  (A = B W),
@@ -166,7 +166,7 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
     if (s == 1)
       L.dF /= rel_plant_.A(0, 0);
     else
-      L.dF = rel_plant_.A_lu.solve(L.dF);
+      L.dF = rel_plant_.A_lu.solve(Mat(L.dF));  // (two or more contact points)
     L.Y.noalias() += rel_plant_.WT * L.dF;
   } else {
     L.dF.resize(0, T);
