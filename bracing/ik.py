@@ -117,16 +117,27 @@ def _levenberg_marquardt(residual: Any, jac: Any, x0: np.ndarray, lo: np.ndarray
 
 def chain_reach(robot: RobotModel, fid_from: int | None, fid_to: int) -> float:
     """Largest distance [m] the links between two frames of a serial chain can span: the summed
-    distances between the joint origins in between (``fid_from`` None: from the first joint)."""
+    distances between the joint origins in between at q = 0 (``fid_from`` None: from the first
+    joint's origin at q = 0), plus the travel of each prismatic joint that moves the end
+    against the start, max(|lower|, |upper|) of its limits [m] (inf without limits).
+
+    Each slide adds a displacement s a (|s| within that travel) to the fixed offsets between
+    the joint origins, so by the triangle inequality no pose spans more; a chain stretched
+    straight with every slide at its longest end spans exactly this."""
     model, data = robot.model, robot.model.createData()
     pin.framesForwardKinematics(model, data, pin.neutral(model))
-    if fid_from is None:
-        start, first = data.oMi[1].translation.copy(), 1
+    if fid_from is None:   # the start, joint 1's origin at q = 0, moves with a slide at joint 1
+        start, first, moving = data.oMi[1].translation.copy(), 1, 1
     else:
         start, first = data.oMf[fid_from].translation.copy(), model.frames[fid_from].parentJoint
-    pts = [start] + [data.oMi[j].translation for j in _chain_joints(model, fid_to) if j > first]
+        moving = first + 1
+    chain = _chain_joints(model, fid_to)
+    pts = [start] + [data.oMi[j].translation for j in chain if j > first]
     pts.append(data.oMf[fid_to].translation)
-    return float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(pts)))
+    lo, hi = robot.position_limits()
+    travel = sum(max(abs(float(lo[j - 1])), abs(float(hi[j - 1]))) for j in chain
+                 if j >= moving and robot.joint_kinds[j - 1] == "prismatic")
+    return float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(pts))) + travel
 
 
 def _reach_check(robot: RobotModel, targets: Sequence[IKTarget]) -> None:

@@ -80,7 +80,7 @@ def test_a_run_stopped_at_a_limit_takes_the_limit_as_its_status() -> None:
 
 def test_a_point_that_cannot_be_built_keeps_its_message() -> None:
     out = evaluate("fig16_base", ['robot="no_such_arm.urdf"'])
-    assert out.status is Status.UNREACHABLE and out.result is None
+    assert out.status is Status.BAD_INPUT and out.result is None   # the input, not the geometry
     assert "no_such_arm.urdf" in out.reason
     with pytest.raises(InvalidParameter, match="--engine: must be one of native, python"):
         evaluate("fig16_base", [], engine="cuda")

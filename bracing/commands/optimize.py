@@ -10,10 +10,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from typing import Any
 
 from bracing.commands.args import overrides_of, positive_int
-from bracing.errors import InvalidParameter
+from bracing.errors import InvalidParameter, ScenarioError
 
 _OBJECTIVE_HELP = (
     "a numeric summary key to minimise (default energy_after_3s_J, E* of Eq. 35 [J]), "
@@ -159,9 +160,14 @@ def run(args: argparse.Namespace) -> int:
                       engine=args.engine, executor=executor, settings=settings,
                       progress=progress, check=False)
     if result.best is None:
+        bad_input = result.input_error()
+        if bad_input is not None:   # the scenario's own error, not a property of the range
+            raise ScenarioError(bad_input)
         raise NoFeasiblePoint(
             f"--vary: no feasible point among {result.evaluations} runs "
             f"({result.infeasible_summary()}); move or widen the range")
+    for line in result.bound_warnings():
+        sys.stderr.write(f"bracing: warning: {line}\n")
     if args.json:
         print(json.dumps(result.to_dict(), indent=2))
         return 0
@@ -169,7 +175,11 @@ def run(args: argparse.Namespace) -> int:
     width = max(len(k) for k in best)
     print(f"optimum of {result.objective.label} ({result.evaluations} runs, "
           f"{sum(1 for e in result.history if not e.feasible)} infeasible; {result.message}):")
+    side_of = {key: side for v, side in zip(result.variables, result.at_bound().values(),
+                                            strict=True) for key in v.keys}
     for key, value in best.items():
-        print(f"  {key:<{width}} = {value:.6g}")
+        side = side_of.get(key)
+        mark = "" if side is None else f"   (on the {'lower' if side == 'lo' else 'upper'} bound)"
+        print(f"  {key:<{width}} = {value:.6g}{mark}")
     print(f"  {result.objective.name} = {result.best.objective:.6g}")
     return 0

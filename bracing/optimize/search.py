@@ -28,6 +28,7 @@ whole history (scan included).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -36,7 +37,8 @@ from typing import Any
 import numpy as np
 
 from bracing.engines import check_engine
-from bracing.errors import BracingError, InvalidParameter
+from bracing.errors import BracingError, InvalidParameter, one_line
+from bracing.evaluate import Status
 from bracing.optimize.evaluate import DEFAULT_ENGINE
 from bracing.optimize.evaluator import BudgetExhausted, Evaluation, Evaluator
 from bracing.optimize.objective import Objective
@@ -52,6 +54,8 @@ DEFAULT_SCAN = {1: 7, 2: 5, 3: 3}
 DEFAULT_MAX_EVALUATIONS = {1: 25, 2: 60, 3: 100}
 #: termination of the local search: this fraction of each variable's range
 XTOL_FRACTION = 0.005
+#: characters of a status's first reason in :meth:`OptimizeResult.infeasible_summary`
+REASON_SHOWN = 160
 
 
 class NoFeasiblePoint(BracingError):
@@ -105,6 +109,7 @@ class OptimizeResult:
         history: every evaluation, in the order they finished.
         method: the local method used after the scan.
         message: how the search ended.
+        xtol_fraction: the search's tolerance, a fraction of each range (:meth:`at_bound`).
     """
 
     variables: tuple[Variable, ...]
@@ -114,6 +119,7 @@ class OptimizeResult:
     history: tuple[Evaluation, ...]
     method: str
     message: str = ""
+    xtol_fraction: float = XTOL_FRACTION
 
     def best_values(self) -> dict[str, float] | None:
         """Scenario key -> value at the optimum (each key of a joined variable listed)."""
@@ -134,16 +140,67 @@ class OptimizeResult:
             "message": self.message,
             "variables": [{"keys": list(v.keys), "lo": v.lo, "hi": v.hi}
                           for v in self.variables],
+            "at_bound": self.at_bound(),
             "history": [e.to_dict(self.variables) for e in self.history],
         }
 
+    def at_bound(self) -> dict[str, str | None]:
+        """Per variable (by name): ``"lo"`` or ``"hi"`` when the optimum lies on that bound of
+        its range, within the search's tolerance (``xtol_fraction`` of the range: nearer, the
+        search cannot tell it from an optimum on or beyond the bound), else None; every entry
+        None when nothing was feasible. An optimum on a bound says the least value may lie
+        outside the range: widen it."""
+        out: dict[str, str | None] = {v.name: None for v in self.variables}
+        if self.best is None:
+            return out
+        for v, x in zip(self.variables, self.best.values, strict=True):
+            tol = self.xtol_fraction * (v.hi - v.lo)
+            if x - v.lo <= tol:
+                out[v.name] = "lo"
+            elif v.hi - x <= tol:
+                out[v.name] = "hi"
+        return out
+
+    def bound_warnings(self) -> list[str]:
+        """One line per variable whose optimum is on a bound (:meth:`at_bound`)."""
+        if self.best is None:
+            return []
+        sides = self.at_bound()
+        lines = []
+        for v, x in zip(self.variables, self.best.values, strict=True):
+            side = sides[v.name]
+            if side is None:
+                continue
+            lower = side == "lo"
+            lines.append(
+                f"--vary {v.name}: the optimum {x:.6g} is on the {'lower' if lower else 'upper'}"
+                f" bound of {v.lo:g}:{v.hi:g}; the least value may lie "
+                f"{'below' if lower else 'above'} it: widen the range")
+        return lines
+
     def infeasible_summary(self) -> str:
-        """``"4 unreachable, 2 flat"``: the statuses of the infeasible evaluations."""
+        """``"4 unreachable (first: why), 2 flat (first: why)"``: the statuses of the
+        infeasible evaluations, most frequent first, each with the reason of its first
+        evaluation (cut to :data:`REASON_SHOWN` characters)."""
         counts: dict[str, int] = {}
+        first: dict[str, str] = {}
         for e in self.history:
             if not e.feasible:
                 counts[e.status] = counts.get(e.status, 0) + 1
-        return ", ".join(f"{n} {s}" for s, n in sorted(counts.items(), key=lambda t: -t[1]))
+                first.setdefault(e.status, e.reason)
+        return ", ".join(
+            f"{n} {s}" + (f" (first: {one_line(first[s], REASON_SHOWN)})" if first[s] else "")
+            for s, n in sorted(counts.items(), key=lambda t: -t[1]))
+
+    def input_error(self) -> str | None:
+        """The reason when no point ran because of the input: every evaluation
+        ``bad_input`` (a missing robot file, an unknown frame, ...), all for one reason
+        (the first); else None."""
+        reasons = {e.reason for e in self.history}
+        if self.history and all(e.status == Status.BAD_INPUT for e in self.history) and \
+                len(reasons) == 1:
+            return self.history[0].reason
+        return None
 
 
 def scan_grid(d: int, n: int) -> list[tuple[float, ...]]:
@@ -205,8 +262,14 @@ def minimize(scenario: str, variables: Sequence[Variable], objective: Objective 
                                        settings.xtol_fraction)
         except BudgetExhausted:
             message = f"stopped after {budget} runs (the evaluation budget)"
-        return OptimizeResult(variables, objective, ev.best(), ev.evaluations,
-                              tuple(ev.history), method, message)
+        result = OptimizeResult(variables, objective, ev.best(), ev.evaluations,
+                                tuple(ev.history), method, message, settings.xtol_fraction)
+    on_bound = [f"{name} ({'lower' if side == 'lo' else 'upper'})"
+                for name, side in result.at_bound().items() if side is not None]
+    if on_bound:   # the local method's own message ("Solution found") does not know it
+        result = dataclasses.replace(result, message=f"{message.rstrip('.')}; the optimum is "
+                                                     f"on a bound: {', '.join(on_bound)}")
+    return result
 
 
 def _brent(ev: Evaluator, scan: Sequence[Evaluation], n_scan: int, xtol: float) -> str:
