@@ -28,6 +28,7 @@ from bracing.stages.assemble import assemble_problem
 from bracing.stages.outcome import build_result
 from bracing.stages.robot import cached_robot, robot_key
 from bracing.stages.setup import RunSetup, build_setup
+from bracing.stages.tables import warn_placement
 
 if TYPE_CHECKING:
     from bracing.constraint import BraceConstraint
@@ -132,7 +133,10 @@ class Simulation:
         in :mod:`bracing.problem`). Joint and actuator limits are checked on the samples
         (:mod:`bracing.limits`, :mod:`bracing.stages.outcome`).
         """
-        return build_result(self.setup, engines.run(self.problem(), engine, progress))
+        samples = engines.run(self.problem(), engine, progress)
+        warn_placement(self.setup, samples.payload_est_kg if self.scenario.estimator.enabled
+                       else samples.payload_kg)   # an online brace beyond its map's payloads
+        return build_result(self.setup, samples)
 
     # --------------------------------------------------------------- readable model API
     def dynamics(self, points: tuple[int, ...]) -> CoupledDynamics:

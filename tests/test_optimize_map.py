@@ -73,14 +73,17 @@ def hand_made(holes: tuple[tuple[float, float], ...] = ()) -> BraceMap:
     return BraceMap(pd.DataFrame(rows[::-1]), {"scenario": "hand-made"})
 
 
-def test_target_interpolates_bilinearly_and_clamps() -> None:
+def test_target_interpolates_bilinearly_and_refuses_outside() -> None:
     m = hand_made()
     exact = lambda yc, p: 0.1 + yc / 2 + p / 4  # noqa: E731
     for yc, p in [(0.8, 0.0), (0.9, 0.4), (0.85, 0.1), (0.97, 0.33), (1.0, 0.2)]:
         assert m.target(yc, p) == pytest.approx(exact(yc, p), abs=1e-12)
-    assert m.target(0.5, -1.0) == pytest.approx(exact(0.8, 0.0))     # clamped at the edges
-    assert m.target(2.0, 9.0) == pytest.approx(exact(1.0, 0.4))
-    assert m.target(0.85, 9.0) == pytest.approx(exact(0.85, 0.4))
+    # outside the cells the map says nothing (issue 15 item 11: it used to clamp)
+    for yc, p, what in [(0.5, 0.0, "center_y_m = 0.5 m is outside the map's 0.8-1 m"),
+                        (0.85, 9.0, "payload_kg = 9 kg is outside the map's 0-0.4 kg"),
+                        (0.85, -0.1, "payload_kg = -0.1 kg is outside")]:
+        with pytest.raises(MapError, match=what):
+            m.target(yc, p)
     # a bilinear but not linear surface: corners 0, 0, 0, 1 give 1/4 in the middle
     frame = m.frame.copy()
     frame["yd2_opt_m"] = [1.0 if (r.center_y_m, r.payload_kg) == (0.9, 0.4) else 0.0
@@ -95,7 +98,7 @@ def test_a_hole_is_an_error_only_where_it_is_needed() -> None:
     with pytest.raises(MapError, match=r"no optimum at center_y_m = 1 m, payload_kg = 0.4 kg"):
         m.target(0.95, 0.2)
     with pytest.raises(MapError, match="infeasible"):
-        m.target(3.0, 3.0)
+        m.target(1.0, 0.4)
 
 
 def test_save_load_keeps_rows_and_provenance(tmp_path: Path) -> None:

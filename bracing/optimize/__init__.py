@@ -9,7 +9,7 @@ energy against accuracy, and the map of the optimal brace.
 | :mod:`~bracing.optimize.evaluator` | cache, budget, history: what the optimisers call |
 | :mod:`~bracing.optimize.search` | scan, then Brent (1-D) or Nelder-Mead (2-3-D) |
 | :mod:`~bracing.optimize.pareto` | the front of E* against the RMS hand error |
-| :mod:`~bracing.optimize.brace_map` | optimal y_d2 per cell; the file: :mod:`bracing.brace_map` |
+| :mod:`~bracing.optimize.brace_map` | the optimal brace per cell (file: :mod:`bracing.brace_map`) |
 
 Where the runs go (this process, local workers, or Dask) is :class:`Executor`, the sweep's
 executor module (:mod:`bracing.sweep.executors`).
@@ -17,7 +17,7 @@ executor module (:mod:`bracing.sweep.executors`).
 
 from __future__ import annotations
 
-from bracing.optimize.brace_map import BraceMap, MapCell, MapError, compute_map
+from bracing.optimize.brace_map import BraceMap, MapCell, MapError, PointCell, compute_map
 from bracing.optimize.evaluate import DEFAULT_ENGINE, ENGINES, EvalPoint, evaluate
 from bracing.optimize.evaluator import Evaluation, Evaluator
 from bracing.optimize.objective import (
@@ -54,6 +54,7 @@ __all__ = [
     "Objective",
     "OptimizeResult",
     "ParetoResult",
+    "PointCell",
     "SearchSettings",
     "Variable",
     "check_engine",
