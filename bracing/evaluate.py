@@ -114,8 +114,8 @@ def status_of_build_error(exc: BracingError) -> Status:
 #: chain to be able to lie on the surface
 ON_SURFACE_M = 1e-9
 #: how much shorter [m] than the summed lengths of its links a chain may span and still count
-#: as straight (the paper's y_d2 = l1 + l2 = 1.0 m is 1e-13 m short after the initial-pose IK;
-#: y_d2 = 0.999 m is 2e-6 m short, joint 2 then 22 mm above the floor)
+#: as straight (the paper's y_d2 = l1 + l2 = 1.0 m is 1e-13 m short after the initial-pose IK,
+#: joint 2 2e-7 m above the floor; y_d2 = 0.999 m is 1 mm short, joint 2 22 mm up)
 STRAIGHT_M = 1e-9
 
 
@@ -152,7 +152,9 @@ def brace_chain(robot: RobotModel, k: int) -> BraceChain:
         j = model.parents[j]
     joints.reverse()
     data = model.createData()
-    pin.forwardKinematics(model, data, pin.neutral(model))
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    if not joints:   # a point on the fixed base: a chain of no links
+        return BraceChain(k, (), data.oMf[robot.brace_fids[k]].translation.copy())
     first = joints[0]
     start = (data.oMi[model.parents[first]] * model.jointPlacements[first]).translation.copy()
     return BraceChain(k, tuple(joints), start)
@@ -165,9 +167,9 @@ def flat_braces(setup: RunSetup) -> list[int]:
     every pose, so the rule is never asked of it."""
     out = []
     for k in range(setup.robot.p):
-        surf = setup.task.surfaces[k]
-        start = brace_chain(setup.robot, k).start
-        if abs(surf.residual(start)) / float(np.linalg.norm(surf.n)) <= ON_SURFACE_M:
+        surf, chain = setup.task.surfaces[k], brace_chain(setup.robot, k)
+        if chain.joints and abs(surf.residual(chain.start)) / float(np.linalg.norm(surf.n)) \
+                <= ON_SURFACE_M:
             out.append(k)
     return out
 
