@@ -29,6 +29,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from bracing.errors import BracingError, InvalidParameter
+from bracing.resources import find_file
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -108,14 +109,15 @@ class BraceMap:
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> BraceMap:
-        """Read a map written by :meth:`save`.
+        """Read a map written by :meth:`save`: a path, else a packaged map by name from any
+        folder (``case_a_z0.5`` or ``maps/case_a_z0.5.parquet``, :mod:`bracing.resources`).
 
         Raises:
             MapError: the file is missing, is not Parquet, or is not a brace map.
         """
         import pyarrow.parquet as pq
 
-        p = Path(path)
+        p = find_file("maps", path)
         if not p.is_file():
             raise MapError(f"brace map: no file {str(p)!r}")
         try:

@@ -11,16 +11,17 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import tomllib
 import types
 import typing
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Union, get_args, get_origin
 
 from bracing.errors import ScenarioError
-from bracing.resources import data_dir
+from bracing.resources import data_dir, data_root, packaged_file
 
 SCENARIO_DIR = data_dir("scenarios")
 
@@ -336,7 +337,8 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         return _to_plain(dataclasses.asdict(self))
 
-    def with_overrides(self, overrides: Sequence[str]) -> Scenario:
+    def with_overrides(self, overrides: Sequence[str] | str) -> Scenario:
+        """This scenario with ``KEY=VALUE`` overrides (a list of them, or one string)."""
         return from_dict(apply_overrides(self.to_dict(), overrides))
 
 
@@ -459,11 +461,15 @@ def _parse_value(text: str) -> Any:
         return text
 
 
-def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str] | str) -> dict[str, Any]:
     """Apply ``KEY=VALUE`` overrides (dotted keys, list indices) to complete scenario data
-    (as :meth:`Scenario.to_dict` gives): every key must already exist."""
+    (as :meth:`Scenario.to_dict` gives): every key must already exist. A single string is one
+    override (``"payload_kg=0.4"``), not a sequence of characters."""
     out = json.loads(json.dumps(data))
-    for item in overrides:
+    items = [overrides] if isinstance(overrides, str) else list(overrides)
+    for item in items:
+        if not isinstance(item, str):
+            raise ScenarioError(f"overrides: each must be a 'KEY=VALUE' string, got {item!r}")
         key, eq, text = item.partition("=")
         if not eq:
             raise ScenarioError(f"--set {item}: must be KEY=VALUE")
@@ -492,19 +498,82 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
 
 
 # ---------------------------------------------------------------------------------- loading
+#: the fields that hold a path, as (table, key) with "*" for each entry of a list, and the data
+#: folder (:mod:`bracing.resources`) where a packaged file of that kind is found by name;
+#: ``target.file`` is the trajectory file of a target that has one
+PATH_FIELDS: tuple[tuple[tuple[str, ...], str | None], ...] = (
+    (("robot",), "robots"), (("braces", "*", "map"), "maps"), (("target", "file"), None))
+
+
+def _is_robot_path(spec: str) -> bool:
+    """Whether a ``robot`` value is a path (a ``.urdf`` file, or any value with a folder in it)
+    rather than a name (``planar4r``, ``ur5``, ``erd:panda``)."""
+    return spec.lower().endswith(".urdf") or "/" in spec or "\\" in spec or spec.startswith("~")
+
+
+def _resolved(value: str, base: Path, kind: str | None) -> str:
+    """A path field's value made absolute: relative to ``base`` (the scenario file's folder)
+    where that file exists, else the packaged file of ``kind`` it names, else ``base / value``
+    (whose "no such file" then names the folder it was looked for in)."""
+    path = Path(value).expanduser()
+    if path.is_absolute():
+        return str(path)
+    here = base / path
+    if not here.exists() and kind is not None:
+        packaged = packaged_file(kind, value)
+        if packaged is not None:
+            return str(packaged.resolve())
+    return os.path.normpath(here)
+
+
+def map_paths(data: dict[str, Any], fn: Callable[[str, str | None], str]) -> dict[str, Any]:
+    """Replace, in place, every path of :data:`PATH_FIELDS` in scenario data by ``fn(path,
+    kind)`` (a robot's name is not a path: left as it is); returns ``data``."""
+    def visit(node: Any, keys: tuple[str, ...], kind: str | None) -> None:
+        head, rest = keys[0], keys[1:]
+        items = (list(enumerate(node)) if head == "*" and isinstance(node, list) else
+                 [(head, node[head])] if isinstance(node, dict) and head in node else [])
+        for slot, value in items:
+            if rest:
+                visit(value, rest, kind)
+            elif isinstance(value, str) and value and (kind != "robots"
+                                                        or _is_robot_path(value)):
+                node[slot] = fn(value, kind)
+
+    for keys, kind in PATH_FIELDS:
+        visit(data, keys, kind)
+    return data
+
+
+def resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
+    """Scenario data (as read from its file) with every path field of :data:`PATH_FIELDS`
+    relative to ``base`` [an absolute folder] made absolute; names (a robot's) stay names."""
+    return map_paths(data, lambda value, kind: _resolved(value, base, kind))
+
+
 def scenario_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
-def load_scenario(spec: str, overrides: Sequence[str] | None = None) -> Scenario:
-    """Load a scenario by name (``scenarios/NAME.toml``) or path, then apply overrides."""
+def load_scenario(spec: str, overrides: Sequence[str] | str | None = None) -> Scenario:
+    """Load a scenario by name (``scenarios/NAME.toml``, from any folder) or path, then apply
+    overrides (a list of ``KEY=VALUE`` strings, or one such string).
+
+    Paths in the file (``robot``, ``braces.N.map``, ``target.file``) are relative to the file's
+    folder; a packaged scenario's to the packaged data folder (:func:`bracing.resources.data_root`),
+    where a path that is not in the file's folder is also looked for. They come out absolute.
+    """
     path = SCENARIO_DIR / f"{spec}.toml"
-    if not path.is_file():
+    packaged = path.is_file()
+    if not packaged:
         path = Path(spec).expanduser()
     if not path.is_file():
-        raise ScenarioError(
-            f"scenario: '{spec}' is neither a scenario name ({', '.join(scenario_names())}) "
-            "nor a file")
+        found = packaged_file("scenarios", spec)
+        if found is None:
+            raise ScenarioError(
+                f"scenario: '{spec}' is neither a scenario name ({', '.join(scenario_names())}) "
+                "nor a file")
+        path, packaged = found, True
     try:
         text = path.read_text(encoding="utf-8")
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
@@ -513,5 +582,6 @@ def load_scenario(spec: str, overrides: Sequence[str] | None = None) -> Scenario
     if not isinstance(data, dict):
         raise ScenarioError(f"scenario: {path.name} must hold a table of fields")
     data.setdefault("name", path.stem)
-    scenario = from_dict(data)
+    base = data_root() if packaged else Path(os.path.abspath(path)).parent
+    scenario = from_dict(resolve_paths(data, base))
     return scenario.with_overrides(overrides) if overrides else scenario
