@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import importlib.metadata as md
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,6 +62,48 @@ def erd_share() -> Path:
     return share
 
 
+def _erd_share_or_none() -> Path | None:
+    """:func:`erd_share`, or None where example-robot-data is not installed."""
+    try:
+        return erd_share()
+    except (md.PackageNotFoundError, InvalidURDF):
+        return None
+
+
+#: a ``package://NAME/...`` URI in a URDF: NAME is the package
+_PACKAGE_URI = re.compile(r"package://([^/\"'<>\s]+)/")
+
+
+def package_dirs_for(urdf_path: Path) -> tuple[Path, ...]:
+    """The folders that the ``package://NAME/...`` URIs of a URDF file given by path resolve
+    against, without ``ROS_PACKAGE_PATH``: for each package NAME it names, the nearest folder
+    above the URDF that is NAME itself (its parent is the package root) or holds a folder NAME;
+    then example-robot-data's share folder (where its URDFs keep their meshes, also for a copy
+    of one of its URDFs elsewhere); then the URDF's own folder (relative mesh paths).
+
+    Args:
+        urdf_path: the URDF file (absolute).
+    """
+    try:
+        text = urdf_path.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        text = ""
+    found: list[Path] = []
+    for name in dict.fromkeys(_PACKAGE_URI.findall(text)):
+        for folder in urdf_path.parents:
+            root = folder.parent if folder.name == name else folder
+            if folder.name == name or (folder / name).is_dir():
+                if root not in found:
+                    found.append(root)
+                break
+    share = _erd_share_or_none()
+    if share is not None and share not in found:
+        found.append(share)
+    if urdf_path.parent not in found:
+        found.append(urdf_path.parent)
+    return tuple(found)
+
+
 def local_robot_names() -> list[str]:
     """Names of the URDFs shipped in ``robots/`` (without ``.urdf``)."""
     return sorted(p.stem for p in ROBOTS_DIR.glob("*.urdf"))
@@ -91,7 +134,8 @@ def resolve_robot(spec: str) -> RobotSource:
     if path.suffix.lower() == ".urdf" or path.exists():
         if not path.is_file():
             raise InvalidURDF(f"robot: URDF file '{spec}' does not exist")
-        return RobotSource(spec, path.resolve(), (path.resolve().parent,))
+        urdf = path.resolve()
+        return RobotSource(spec, urdf, package_dirs_for(urdf))
     allowed = ", ".join(local_robot_names() + [f"erd:{k}" for k in ERD_ARMS])
     raise InvalidURDF(
         f"robot: unknown robot '{spec}'; allowed: {allowed}, or a path to a .urdf file")
