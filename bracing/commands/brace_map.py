@@ -9,7 +9,7 @@ import json
 import math
 from typing import Any
 
-from bracing.commands.args import overrides_of, positive_int
+from bracing.commands.args import add_robot_flags, positive_int, scenario_overrides
 from bracing.commands.optimize import add_executor_arguments, executor_of
 from bracing.errors import InvalidParameter
 
@@ -46,6 +46,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--max-evaluations", metavar="N", default=None,
                    help="most runs per cell (default 25)")
     p.add_argument("--json", action="store_true", help="print the map's rows as JSON")
+    add_robot_flags(p)
     add_executor_arguments(p)
     p.set_defaults(func=run)
 
@@ -123,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     yd2 = DEFAULT_YD2_RANGE_M if args.yd2 is None else _range(args.yd2)
     brace_map = compute_map(
         scenario=args.scenario, centers_y_m=centers, center_z_m=_z(args.center_z),
-        payloads_kg=payloads, yd2_range_m=yd2, overrides=overrides_of(args.overrides),
+        payloads_kg=payloads, yd2_range_m=yd2, overrides=scenario_overrides(args, args.scenario),
         engine=args.engine, executor=executor_of(args),
         scan=positive_int(args.scan, "--scan"),
         max_evaluations=positive_int(args.max_evaluations, "--max-evaluations"),

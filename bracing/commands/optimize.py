@@ -12,7 +12,7 @@ import json
 import math
 from typing import Any
 
-from bracing.commands.args import overrides_of, positive_int
+from bracing.commands.args import add_robot_flags, positive_int, scenario_overrides
 from bracing.errors import InvalidParameter
 
 _OBJECTIVE_HELP = (
@@ -65,6 +65,7 @@ def register(subparsers: Any) -> None:
                         "file, or a PNG bracing wrote)")
     p.add_argument("--json", action="store_true",
                    help="print best, objective_value, evaluations and history as JSON")
+    add_robot_flags(p)
     add_executor_arguments(p)
     p.set_defaults(func=run)
 
@@ -106,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     variables = [parse_vary(text) for text in args.vary]
-    overrides = overrides_of(args.overrides)
+    overrides = scenario_overrides(args, args.scenario)
     weight = _weight(args.weight)
     is_pareto = args.objective == PARETO
     objective = None if is_pareto else Objective(args.objective, weight)

@@ -25,7 +25,7 @@ if TYPE_CHECKING:   # numpy and the model load in run(): `bracing --help` import
 
 def register(sub: Any) -> None:
     from bracing.cli import EXIT_STATUS_HELP
-    from bracing.commands.simulate import add_robot_flags
+    from bracing.commands.args import add_robot_flags
 
     p = sub.add_parser(
         "pose", help="where the brace and hand points are at a joint configuration",
@@ -98,13 +98,12 @@ def pose_overrides(scenario: Scenario, theta: np.ndarray) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    from bracing.commands.simulate import robot_overrides
+    from bracing.commands.args import scenario_overrides
     from bracing.scenario import load_scenario
     from bracing.simulation import cached_robot
 
     scenario = load_scenario(args.scenario)
-    scenario = scenario.with_overrides(robot_overrides(args, len(scenario.braces))
-                                       + list(args.overrides))
+    scenario = scenario.with_overrides(scenario_overrides(args, scenario))
     robot = cached_robot(scenario)   # pose_overrides builds on the same parse
     theta = _angles(args.q, robot)
     out = pose_overrides(scenario, theta)

@@ -13,7 +13,13 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from bracing.commands.simulate import add_engine_flag, add_robot_flags, robot_overrides
+from bracing.commands.args import (
+    ROBOT_FLAGS,
+    add_robot_flags,
+    given_robot_flags,
+    scenario_overrides,
+)
+from bracing.commands.simulate import add_engine_flag
 from bracing.errors import InvalidParameter
 
 if TYPE_CHECKING:  # bracing.replay pulls in meshcat and pinocchio: import it only to run
@@ -100,8 +106,7 @@ def load_runs(source: str, twin: str | None = None, overrides: Sequence[str] = (
     """
     from bracing.replay import ReplayError, ReplayRun
 
-    flags = [f"--{name.replace('_', '-')}" for name in ("robot", "brace", "hand", "payload_frame")
-             if getattr(robot_flags, name, None)]
+    flags = given_robot_flags(robot_flags) if robot_flags is not None else []
     engine = getattr(robot_flags, "engine", None)
     folder = Path(source).expanduser()
     if folder.is_dir():
@@ -129,14 +134,12 @@ def load_runs(source: str, twin: str | None = None, overrides: Sequence[str] = (
 
 
 def _robot_overrides(spec: str, robot_flags: argparse.Namespace | None) -> list[str]:
-    """``--robot/--brace/--hand`` as ``--set`` overrides, exactly as ``bracing simulate``
-    reads them (:func:`bracing.commands.simulate.robot_overrides`)."""
-    if robot_flags is None or not any(getattr(robot_flags, n, None)
-                                      for n in ("robot", "brace", "hand", "payload_frame")):
+    """``--robot/--brace/--hand/--payload-frame`` as ``--set`` overrides, exactly as every
+    command reads them (:func:`bracing.commands.args.scenario_overrides`)."""
+    if robot_flags is None:
         return []
-    from bracing.scenario import load_scenario
-
-    return robot_overrides(robot_flags, len(load_scenario(spec).braces))
+    return list(scenario_overrides(argparse.Namespace(
+        **{n: getattr(robot_flags, n, None) for n in ROBOT_FLAGS}), spec))
 
 
 def _simulated(spec: str, overrides: list[str], engine: str | None = None) -> ReplayRun:

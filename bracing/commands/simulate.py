@@ -10,6 +10,7 @@ import math
 import sys
 from typing import Any
 
+from bracing.commands.args import add_robot_flags, scenario_overrides
 from bracing.progress import ProgressLine
 
 
@@ -39,22 +40,6 @@ def register(sub: Any) -> None:
     p.set_defaults(func=run)
 
 
-def add_robot_flags(p: argparse.ArgumentParser, note: str = "") -> None:
-    """``--robot/--brace/--hand`` (read them with :func:`robot_overrides`); ``bracing replay``
-    takes the same flags."""
-    tail = f" ({note})" if note else ""
-    p.add_argument("--robot", help="URDF path, robots/ name or example-robot-data arm (ur5, "
-                                   f"panda){tail}")
-    p.add_argument("--brace", metavar="POINT[,POINT...]",
-                   help="brace point(s), one per brace of the scenario: a frame name, or a link "
-                        f"and an offset [m] in its frame as LINK+[x,y,z]{tail}")
-    p.add_argument("--hand", metavar="FRAME", help="hand frame, or FRAME+[x,y,z] for a point "
-                                                    f"offset [m] in that frame{tail}")
-    p.add_argument("--payload-frame", metavar="FRAME",
-                   help="frame of the payload point mass (default: the frame 'payload' if the "
-                        f"robot has one, else the hand point){tail}")
-
-
 def add_engine_flag(p: argparse.ArgumentParser) -> None:
     """``--engine native|python`` (default native; see :mod:`bracing.engines`)."""
     from bracing.engines import ENGINES
@@ -63,73 +48,6 @@ def add_engine_flag(p: argparse.ArgumentParser) -> None:
                    help="the simulation engine: the C++ core (native, the default; the python "
                         "engine runs, with a warning, where it is not built) or the numpy "
                         "reference (python)")
-
-
-def _split_points(text: str) -> list[str]:
-    """Split ``a,b+[0,0,0.1],c`` at the commas outside brackets."""
-    items, depth, cur = [], 0, ""
-    for ch in text:
-        if ch == "[":
-            depth += 1
-        elif ch == "]":
-            depth -= 1
-        if ch == "," and depth == 0:
-            items.append(cur.strip())
-            cur = ""
-        else:
-            cur += ch
-    items.append(cur.strip())
-    return items
-
-
-def _point(text: str, flag: str) -> tuple[str, list[float] | None]:
-    """``NAME`` -> (NAME, None); ``NAME+[x,y,z]`` -> (NAME, [x, y, z])."""
-    from bracing.errors import ScenarioError
-
-    name, plus, rest = text.partition("+")
-    name = name.strip()
-    if not name:
-        raise ScenarioError(f"{flag}: '{text}' names no frame or link")
-    if not plus:
-        return name, None
-    try:
-        offset = json.loads(rest)
-    except json.JSONDecodeError:
-        offset = None
-    if (not isinstance(offset, list) or len(offset) != 3
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in offset)):
-        raise ScenarioError(f"{flag}: '{text}' must be NAME or NAME+[x,y,z] (an offset in m)")
-    return name, [float(v) for v in offset]
-
-
-def robot_overrides(args: argparse.Namespace, n_braces: int) -> list[str]:
-    """``--robot/--brace/--hand`` as ``--set`` overrides."""
-    out = []
-    if args.robot:
-        out.append(f"robot={json.dumps(args.robot)}")
-    if getattr(args, "payload_frame", None):
-        out.append(f"payload_frame={json.dumps(args.payload_frame)}")
-    if args.hand:
-        name, offset = _point(args.hand, "--hand")
-        out.append(f"hand_frame={json.dumps(name)}")
-        out.append(f"hand.point_m={json.dumps(offset or [0.0, 0.0, 0.0])}")
-    if args.brace:
-        points = [f for f in _split_points(args.brace) if f]
-        if len(points) != n_braces:
-            from bracing.errors import ScenarioError
-
-            raise ScenarioError(
-                f"--brace: the scenario has {n_braces} brace point(s), got {len(points)}: "
-                f"{points}")
-        for k, text in enumerate(points):
-            name, offset = _point(text, "--brace")
-            if offset is None:   # an existing frame
-                out += [f"braces.{k}.frame={json.dumps(name)}", f"braces.{k}.link=null",
-                        f"braces.{k}.point_m=[0.0,0.0,0.0]"]
-            else:                # a point on a link
-                out += [f"braces.{k}.frame=null", f"braces.{k}.link={json.dumps(name)}",
-                        f"braces.{k}.point_m={json.dumps(offset)}"]
-    return out
 
 
 def strict_json(value: Any) -> Any:
@@ -155,8 +73,7 @@ def run(args: argparse.Namespace) -> int:
     if args.out is not None:   # before anything runs (written again, checked again, at the end)
         outputs.check_folder(args.out, outputs.RUN, "--out")
     scenario = load_scenario(args.scenario)
-    extra = robot_overrides(args, len(scenario.braces))
-    scenario = scenario.with_overrides(extra + list(args.overrides))
+    scenario = scenario.with_overrides(scenario_overrides(args, scenario))
     sim = Simulation(scenario)
     bar = None if args.quiet or args.json else ProgressLine(scenario.name, scenario.duration_s)
     result = sim.run(progress=bar.update if bar else None, engine=args.engine)

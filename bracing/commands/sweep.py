@@ -17,7 +17,7 @@ from collections import Counter
 from collections.abc import Sequence
 from typing import Any
 
-from bracing.commands.args import overrides_of, positive_int
+from bracing.commands.args import add_robot_flags, positive_int, scenario_overrides
 from bracing.engines import ENGINES
 from bracing.errors import InvalidParameter
 from bracing.sweep import (
@@ -144,6 +144,7 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="run again the points stored with status 'error'",
     )
+    add_robot_flags(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -195,7 +196,7 @@ def run(args: argparse.Namespace) -> int:
     if workers is not None and scheduler is not None:
         raise InvalidParameter("--workers: applies to local processes only, not with --scheduler")
     connect_timeout_s = _timeout(args.connect_timeout)
-    overrides = overrides_of(args.overrides)
+    overrides = scenario_overrides(args, args.scenario)
     points = grid(yd2, centers, payloads)
     check_store(args.out, "--out")   # before anything runs: a user's file is never touched
 
