@@ -59,7 +59,7 @@ def _frame_names(model: pin.Model) -> list[str]:
 
 
 @contextlib.contextmanager
-def _quiet_stderr() -> Iterator[None]:
+def quiet_stderr() -> Iterator[None]:
     """Silence what C++ libraries (urdfdom) write to file descriptor 2 while parsing."""
     try:
         fd = sys.stderr.fileno()
@@ -189,7 +189,7 @@ def configuration(model: pin.Model, theta: np.ndarray) -> np.ndarray:
     return q
 
 
-def _joint_kinds(model: pin.Model, robot_name: str) -> tuple[str, ...]:
+def joint_kinds(model: pin.Model, robot_name: str) -> tuple[str, ...]:
     """``revolute``, ``continuous`` or ``prismatic`` per joint (one degree of freedom each).
 
     A continuous joint has Pinocchio coordinates (cos theta, sin theta); the simulation moves
@@ -233,13 +233,13 @@ def _load_model(src: RobotSource, payload_frame: str | None, locked_joints: Sequ
     xml = _read_urdf(src)
     check_urdf_inertias(xml, allow_zero=(payload_frame or DEFAULT_PAYLOAD_FRAME,))  # urdfdom prints
     try:
-        with _quiet_stderr():
+        with quiet_stderr():
             model = pin.buildModelFromXML(xml)
     except (ValueError, RuntimeError) as exc:
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise InvalidURDF(f"robot: URDF '{src.name}' does not parse: {msg}") from None
     if src.srdf_path is not None:
-        with contextlib.suppress(Exception), _quiet_stderr():
+        with contextlib.suppress(Exception), quiet_stderr():
             pin.loadReferenceConfigurations(model, str(src.srdf_path), False)
 
     def visuals(m: pin.Model) -> pin.GeometryModel:
@@ -261,12 +261,35 @@ def _load_model(src: RobotSource, payload_frame: str | None, locked_joints: Sequ
     return pin.buildReducedModel(model, ids, q_lock), None
 
 
-def _frame_id(model: pin.Model, robot_name: str, name: str, field: str) -> int:
+def frame_id(model: pin.Model, name: str, field: str, robot_name: str | None = None) -> int:
+    """The id of the frame called ``name``. Several frames may share a name (a fixed joint and
+    the link it holds, as the Z1's ``gripperStator``: both at the link's origin): the link's
+    (BODY) frame is taken then; where no single BODY frame is among them, the error lists the
+    kinds to tell apart.
+
+    Raises:
+        InvalidFrame: one line naming ``field``: no such frame (the frames listed), or a
+            name that several frames share without one link among them.
+    """
+    robot = robot_name if robot_name is not None else model.name
     if not isinstance(name, str) or not model.existFrame(name):
         raise InvalidFrame(
-            f"{field}: no frame '{name}' in robot '{robot_name}'; "
-            f"frames are {_frame_names(model)}")
-    return int(model.getFrameId(name))
+            f"{field}: no frame '{name}' in robot '{robot}'; frames are {_frame_names(model)}")
+    ids = [i for i, f in enumerate(model.frames) if f.name == name]
+    if len(ids) == 1:
+        return ids[0]
+    bodies = [i for i in ids if model.frames[i].type == pin.FrameType.BODY]
+    if len(bodies) == 1:
+        return bodies[0]
+    kinds = ", ".join(f"{model.frames[i].type.name} on joint "
+                      f"'{model.names[model.frames[i].parentJoint]}'" for i in ids)
+    raise InvalidFrame(f"{field}: {len(ids)} frames of robot '{robot}' are called '{name}' "
+                       f"({kinds}) and none is the one link of that name; name a frame of its "
+                       "own (or a link with LINK+[x,y,z])")
+
+
+def _frame_id(model: pin.Model, robot_name: str, name: str, field: str) -> int:
+    return frame_id(model, name, field, robot_name)
 
 
 def _hand_frame(model: pin.Model, robot_name: str, hand_frame: str,
@@ -392,7 +415,7 @@ def parse_robot(
     """
     src = resolve_robot(source) if isinstance(source, str) else source
     model, visual_model = _load_model(src, payload_frame, locked_joints, load_visuals)
-    kinds = _joint_kinds(model, src.name)
+    kinds = joint_kinds(model, src.name)
     if model.nv < 1:
         raise InvalidURDF(f"robot: '{src.name}' has no moving joint")
     rc = model.referenceConfigurations
@@ -402,7 +425,7 @@ def parse_robot(
     fids = tuple(_brace_frame(model, src.name, spec, k) for k, spec in enumerate(specs))
     _check_braces(model, hand_frame, hand_fid, specs, fids)
     if payload_frame is None:   # the conventional frame if there is one, else the hand point
-        payload_fid = (int(model.getFrameId(DEFAULT_PAYLOAD_FRAME))
+        payload_fid = (frame_id(model, DEFAULT_PAYLOAD_FRAME, "payload_frame", src.name)
                        if model.existFrame(DEFAULT_PAYLOAD_FRAME) else hand_fid)
     else:
         payload_fid = _frame_id(model, src.name, payload_frame, "payload_frame")

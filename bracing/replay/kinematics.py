@@ -18,6 +18,7 @@ import numpy as np
 import pinocchio as pin
 
 from bracing.errors import InvalidFrame, InvalidParameter, InvalidURDF
+from bracing.model import frame_id
 from bracing.replay.meshes import (
     MESH_SUFFIXES,
     MeshRef,
@@ -147,7 +148,7 @@ def _frame_id(model: pin.Model, name: str, what: str) -> int:
     if not model.existFrame(name):
         names = ", ".join(sorted({f.name for f in model.frames} - {"universe"}))
         raise InvalidFrame(f"{what}: no frame '{name}' in robot '{model.name}'; frames: {names}")
-    return int(model.getFrameId(name))
+    return frame_id(model, name, what)   # a name several frames share: the link's
 
 
 @dataclass(frozen=True)
