@@ -22,6 +22,7 @@ from bracing.errors import BracingError, one_line
 #: subcommand name -> module implementing it (the order of the help's list)
 COMMANDS = {
     "scenarios": "bracing.commands.scenarios",
+    "robots": "bracing.commands.robots",
     "simulate": "bracing.commands.simulate",
     "replay": "bracing.commands.replay",
     "sweep": "bracing.commands.sweep",

@@ -16,7 +16,7 @@ its own layer and of the layers below it, never of a layer above:
    write), paper (the paper's constants),
    canvas (figures on an Agg canvas); the package itself (its exports are lazy).
 2. ``description``: robots, arms, model (the robot from a URDF), scenario, brace_map (the brace
-   map's file format and lookup).
+   map's file format and lookup), catalog (the arms one can use and their candidate frames).
 3. ``physics``: constraint (Eq. 2-19), motor (Eq. 20-21, 25), dynamics (Eq. 22), control
    (Eq. 23-31), task, ik, estimator, placement, limits, metrics (Eq. 29-35), problem (the
    contract of both engines).
@@ -45,7 +45,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("base", ("bracing", "bracing.errors", "bracing.resources", "bracing.progress",
               "bracing.io", "bracing.outputs", "bracing.paper", "bracing.canvas")),
     ("description", ("bracing.robots", "bracing.arms", "bracing.model", "bracing.scenario",
-                     "bracing.brace_map")),
+                     "bracing.brace_map", "bracing.catalog")),
     ("physics", ("bracing.constraint", "bracing.motor", "bracing.dynamics", "bracing.control",
                  "bracing.task", "bracing.ik", "bracing.estimator", "bracing.placement",
                  "bracing.limits", "bracing.metrics", "bracing.problem")),
