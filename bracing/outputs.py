@@ -18,6 +18,7 @@ How an output proves that `bracing` wrote it (its *marker*):
 - a PNG: a ``tEXt`` chunk ``Software`` whose text starts with ``bracing``;
 - a Parquet file: the key-value metadata ``generator`` = ``bracing ...`` (or ``bracing.map``,
   which every brace map holds);
+- a TOML scenario (``bracing pose --write``): its first line ``# generator: bracing ...``;
 - a sweep store: its header and provenance record (:data:`bracing.sweep.store.STORE`).
 
 Paths are resolved first: a symlink is followed, the rules apply to what it points to, and that
@@ -160,10 +161,18 @@ def _parquet_is_ours(path: Path) -> bool:
     return meta.get(b"generator", b"").startswith(b"bracing") or b"bracing.map" in meta
 
 
+def _toml_is_ours(path: Path) -> bool:
+    return read_head(path, 64).startswith(TOML_MARKER.encode())
+
+
+#: the first line of a TOML file bracing writes (a scenario of ``bracing pose --write``)
+TOML_MARKER = "# generator: bracing"
+
 HTML = FileKind('<meta name="generator" content="bracing ..."> in its head',
                 _html_is_ours)
 PNG = FileKind('"Software: bracing ..." chunk', _png_is_ours)
 PARQUET = FileKind('"generator: bracing ..." metadata', _parquet_is_ours)
+TOML = FileKind(f'first line "{TOML_MARKER} ..."', _toml_is_ours)
 #: an output file of any other kind: only a missing or empty file may be written
 NEW_FILE = FileKind("marker of bracing", lambda path: False)
 
