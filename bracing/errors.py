@@ -40,6 +40,11 @@ class OutputRefused(InvalidParameter):
     :mod:`bracing.outputs`). Nothing was written."""
 
 
+class BracingWarning(UserWarning):
+    """What a run accepts but does not use (an ``initial_m`` that ``initial_q_rad`` overrules):
+    :func:`bracing.simulate` warns with it; the commands print it as one line."""
+
+
 #: longest reason a sweep row or an optimiser's history keeps [characters]
 REASON_LIMIT = 500
 

@@ -13,6 +13,7 @@ the power balance.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from bracing import engines
 from bracing.dynamics import CoupledDynamics
+from bracing.errors import BracingWarning
 from bracing.model import ParsedRobot, RobotModel
 from bracing.problem import Problem
 from bracing.result import SimulationResult
@@ -92,6 +94,12 @@ class Simulation:
     def voltage_limit(self) -> np.ndarray:
         """|v| limit (n,) [V] (inf where none)."""
         return self.setup.voltage_limit
+
+    @property
+    def warnings(self) -> tuple[str, ...]:
+        """What this run accepts but does not use, one line each
+        (:func:`bracing.stages.checks.initial_point_warnings`)."""
+        return self.setup.warnings
 
     @property
     def q0(self) -> np.ndarray:
@@ -171,4 +179,7 @@ def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None
         progress: called with the simulated time t [s] as the run goes, or None.
         engine: ``native`` (the C++ core, the default) or ``python`` (the reference).
     """
-    return Simulation(scenario).run(progress, engine)
+    sim = Simulation(scenario)
+    for line in sim.warnings:
+        warnings.warn(line, BracingWarning, stacklevel=2)
+    return sim.run(progress, engine)

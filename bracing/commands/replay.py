@@ -19,7 +19,7 @@ from bracing.commands.args import (
     given_robot_flags,
     scenario_overrides,
 )
-from bracing.commands.simulate import add_engine_flag
+from bracing.commands.simulate import add_engine_flag, warn
 from bracing.errors import InvalidParameter
 
 if TYPE_CHECKING:  # bracing.replay pulls in meshcat and pinocchio: import it only to run
@@ -149,14 +149,16 @@ def _simulated(spec: str, overrides: list[str], engine: str | None = None) -> Re
     try:
         from bracing.io import write_run
         from bracing.scenario import load_scenario
-        from bracing.simulation import simulate
+        from bracing.simulation import Simulation
     except ImportError as exc:
         if exc.name not in _SIMULATOR_MODULES:
             raise
         raise ReplayError(f"replay: SOURCE '{spec}' is not an output folder, and scenarios cannot "
                           f"be simulated here yet ({exc.name} is missing)") from None
     scenario = load_scenario(spec, overrides or None)  # its errors name the scenario names
-    result = simulate(scenario, engine=engine)
+    sim = Simulation(scenario)
+    warn(sim.warnings)
+    result = sim.run(engine=engine)
     with tempfile.TemporaryDirectory(prefix="bracing-replay-") as tmp:
         write_run(result, tmp)
         return ReplayRun.from_output_dir(tmp)

@@ -63,6 +63,12 @@ def strict_json(value: Any) -> Any:
     return value
 
 
+def warn(lines: list[str] | tuple[str, ...]) -> None:
+    """Each line on stderr as ``bracing: warning: LINE``."""
+    for line in lines:
+        sys.stderr.write(f"bracing: warning: {line}\n")
+
+
 def run(args: argparse.Namespace) -> int:
     from bracing import outputs
     from bracing.errors import InvalidParameter
@@ -75,6 +81,7 @@ def run(args: argparse.Namespace) -> int:
     scenario = load_scenario(args.scenario)
     scenario = scenario.with_overrides(scenario_overrides(args, scenario))
     sim = Simulation(scenario)
+    warn(sim.warnings)
     bar = None if args.quiet or args.json else ProgressLine(scenario.name, scenario.duration_s)
     result = sim.run(progress=bar.update if bar else None, engine=args.engine)
     if bar:

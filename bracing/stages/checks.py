@@ -2,9 +2,11 @@
 run with a one-line error that names the scenario field (:mod:`bracing.errors`).
 
 In the order a run meets them: the per-joint lists against the robot's joints, the braced mode
-against the brace points, the drives' voltage limit, the online braces' placement source, the
-brace surfaces (before the initial pose), the initial brace (after it) and the reach of the
-target circle.
+against the brace points and its desired forces, the drives' voltage limit, the online braces'
+placement source, the brace surfaces (before the initial pose), the initial brace (after it)
+and the reach of the target circle. What a run accepts but does not use (an ``initial_m``
+that ``initial_q_rad`` overrules) is a warning instead, one line each
+(:func:`initial_point_warnings`).
 """
 
 from __future__ import annotations
@@ -47,6 +49,44 @@ def check_mode(sc: Scenario, robot: RobotModel) -> bool:
     if sc.mode == "braced" and robot.p == 0:
         raise ScenarioError("mode: 'braced' needs at least one entry in braces")
     return sc.mode == "braced" and robot.p > 0
+
+
+def check_brace_forces(sc: Scenario, robot: RobotModel) -> None:
+    """A braced run's desired brace forces f_nd (Eq. 28) push on their surfaces: f_nd > 0 N (a
+    contact force is f_n >= 0; asking for f_n <= 0 drives the brace into a lift-off)."""
+    for k, b in enumerate(sc.braces[:robot.p]):
+        if not b.fn_desired_N > 0:
+            raise ScenarioError(
+                f"braces[{k}].fn_desired_N: must be > 0 N, got {b.fn_desired_N:g}: the brace "
+                "force pushes on the surface (f_n >= 0), so asking for <= 0 N lifts it off")
+
+
+def initial_point_warnings(sc: Scenario, robot: RobotModel, geometry: Geometry,
+                           q0: np.ndarray, tol_m: float = 1e-6) -> list[str]:
+    """With ``initial_q_rad`` given, the ``braces.N.initial_m`` and ``hand.initial_m`` that
+    disagree with it (by more than ``tol_m`` [m]): one line each, saying that the run starts
+    at ``initial_q_rad`` (these fields place the arm only when the inverse kinematics does)."""
+    if not sc.initial_q_rad:
+        return []
+    q = robot.q_of(q0)
+    fields = [(f"braces[{k}].initial_m", b.initial_m, fid, f"brace point "
+               f"'{robot.brace_specs[k].label}'")
+              for k, (b, fid) in enumerate(zip(sc.braces, robot.brace_fids, strict=False))
+              if b.initial_m is not None]
+    fields.append(("hand.initial_m", sc.hand.initial_m, robot.hand_fid, "the hand"))
+    out = []
+    for name, given, fid, what in fields:
+        at = robot.frame_position(q, fid)
+        try:
+            off = float(np.linalg.norm(geometry.world_point(given, name, fid) - at))
+        except ScenarioError as exc:
+            out.append(f"{name} is not used: the run starts at initial_q_rad ({exc})")
+            continue
+        if off > tol_m:
+            out.append(f"{name} {list(given)} is {off:.4g} m from {what} at initial_q_rad "
+                       f"({geometry.shown(at)}); the run starts at initial_q_rad (give "
+                       "initial_q_rad = [] to place the arm by inverse kinematics instead)")
+    return out
 
 
 def per_joint(given: Any, n: int, field: str, allowed: str, ok: Any) -> np.ndarray:

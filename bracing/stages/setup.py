@@ -32,6 +32,8 @@ class RunSetup:
         geometry: scenario coordinates <-> world coordinates.
         constraint: every brace point on its surface (Eq. 2-19).
         q0: theta(0) (n,) [rad or m].
+        warnings: what the run accepts but does not use, one line each (a command prints
+            them as ``bracing: warning: ...``).
     """
 
     scenario: Scenario
@@ -43,6 +45,7 @@ class RunSetup:
     geometry: Geometry
     constraint: BraceConstraint
     q0: np.ndarray
+    warnings: tuple[str, ...] = ()
 
 
 def build_setup(scenario: Scenario, robot: RobotModel | ParsedRobot | None = None) -> RunSetup:
@@ -61,6 +64,8 @@ def build_setup(scenario: Scenario, robot: RobotModel | ParsedRobot | None = Non
     drive = drive_of(sc, parsed.n)
     arm = run_robot(sc, parsed, drive)
     braced = checks.check_mode(sc, arm)
+    if braced:
+        checks.check_brace_forces(sc, arm)
     task = Task.build(sc, arm)
     geometry = Geometry(arm, task.plane)
     constraint = BraceConstraint(arm.brace_fids, list(task.surfaces[:arm.p]),
@@ -74,4 +79,5 @@ def build_setup(scenario: Scenario, robot: RobotModel | ParsedRobot | None = Non
     if braced:
         checks.check_initial_brace(arm, task, q0)
     checks.check_reach(arm, task, geometry, braced)
-    return RunSetup(sc, arm, drive, limit, braced, task, geometry, constraint, q0)
+    notes = tuple(checks.initial_point_warnings(sc, arm, geometry, q0))
+    return RunSetup(sc, arm, drive, limit, braced, task, geometry, constraint, q0, notes)
