@@ -19,7 +19,7 @@ from bracing.commands.args import (
     given_robot_flags,
     scenario_overrides,
 )
-from bracing.commands.simulate import add_engine_flag, warn
+from bracing.commands.simulate import add_engine_flag, limit_warnings, warn
 from bracing.errors import InvalidParameter
 
 if TYPE_CHECKING:  # bracing.replay pulls in meshcat and pinocchio: import it only to run
@@ -159,6 +159,7 @@ def _simulated(spec: str, overrides: list[str], engine: str | None = None) -> Re
     sim = Simulation(scenario)
     warn(sim.warnings)
     result = sim.run(engine=engine)
+    limit_warnings(result)
     with tempfile.TemporaryDirectory(prefix="bracing-replay-") as tmp:
         write_run(result, tmp)
         return ReplayRun.from_output_dir(tmp)

@@ -69,6 +69,14 @@ def warn(lines: list[str] | tuple[str, ...]) -> None:
         sys.stderr.write(f"bracing: warning: {line}\n")
 
 
+def limit_warnings(result: Any) -> None:
+    """The run's limit breaches (``limits = "report"`` or ``"saturate"``) on stderr, one line
+    per joint and kind (:func:`bracing.stages.outcome.limit_lines`)."""
+    from bracing.stages.outcome import limit_lines
+
+    warn(limit_lines(result))
+
+
 def run(args: argparse.Namespace) -> int:
     from bracing import outputs
     from bracing.errors import InvalidParameter
@@ -86,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
     result = sim.run(progress=bar.update if bar else None, engine=args.engine)
     if bar:
         bar.close()
+    limit_warnings(result)
     summary = strict_json(result.summary())
     if args.out is not None:
         try:

@@ -1,7 +1,8 @@
 """Stage 7: an engine's samples made the run's :class:`bracing.result.SimulationResult`, with
 the limit policy of :mod:`bracing.limits`: every breach of a joint or actuator limit on the
 samples is an event, and with ``limits = "stop"`` the run ends at the first one (unless the
-engine stopped before it)."""
+engine stopped before it). The breaches are also summarised per joint and kind (count, worst
+value, unit), the lines a command prints (:func:`limit_lines`)."""
 
 from __future__ import annotations
 
@@ -21,7 +22,19 @@ def joint_limits(setup: RunSetup) -> limits.JointLimits:
     robot = setup.robot
     return limits.JointLimits(tuple(robot.joint_names), *robot.position_limits(),
                               robot.velocity_limits(), robot.effort_limits(),
-                              setup.voltage_limit)
+                              setup.voltage_limit,
+                              tuple(k == "prismatic" for k in robot.joint_kinds))
+
+
+def limit_lines(result: SimulationResult) -> list[str]:
+    """One line per joint and kind of limit that a run passed and did not stop at (``limits =
+    "report"`` or ``"saturate"``): how often, the worst value and its unit. A command prints
+    them on stderr (with ``limits = "stop"`` the stop reason says it instead)."""
+    lim = result.limits or {}
+    if lim.get("policy") == "stop":
+        return []
+    return [limits.summary_line(e) + f' (limits = "{lim.get("policy")}")'
+            for e in lim.get("breaches", [])]
 
 
 @dataclass(frozen=True)
@@ -63,6 +76,8 @@ def build_result(setup: RunSetup, s: Samples) -> SimulationResult:
     cut = apply_limit_policy(sc.limits, s, limits.breaches(s.t, s.theta, s.dtheta, torque, s.v,
                                                             lim))
     k = slice(0, cut.last)
+    summary = limits.breach_summary(s.t[k], s.theta[k], s.dtheta[k], torque[k], s.v[k], lim,
+                                    [e for e in cut.events if e["type"] in limits.KINDS])
     return SimulationResult(
         scenario=sc, t=s.t[k], q=s.theta[k], dq=s.dtheta[k], i=s.i[k], v=s.v[k],
         fn=s.fn[k], hand=s.hand[k], hand_d=s.hand_d[k], brace=s.brace[k],
@@ -75,4 +90,4 @@ def build_result(setup: RunSetup, s: Samples) -> SimulationResult:
         hand_projection=setup.task.hand_projection.copy(),
         joint_names=list(robot.joint_names),
         limits={"policy": sc.limits, "joints": limits.peaks(
-            s.theta[k], s.dtheta[k], torque[k], s.v[k], lim)})
+            s.theta[k], s.dtheta[k], torque[k], s.v[k], lim), "breaches": summary})
