@@ -2,10 +2,11 @@
 examples are all run by a test, so none can rot again").
 
 The commands of the README's ``bash`` blocks run in order, in a fresh folder (the user's working
-folder: ``maps/`` of the checkout is linked there, ``my_arm.urdf`` is a URDF with other frame names
-and no payload frame, as the README's own-URDF line assumes), with ``.venv/bin/bracing`` the
-installed command; ``make reproduce`` runs as the command it stands for. ``--serve`` is started,
-its URL read and stopped with Ctrl-C. The ``python`` block runs last, in the same folder.
+folder, without the checkout's ``maps/``: packaged maps are found by name; ``my_arm.urdf`` is a
+URDF with other frame names and no payload frame, as the README's own-URDF lines assume), with
+``.venv/bin/bracing`` the installed command; ``make reproduce`` runs as the command it stands
+for. ``--serve`` is started, its URL read and stopped with Ctrl-C. The ``python`` block runs
+last, in the same folder.
 """
 
 from __future__ import annotations
@@ -58,7 +59,6 @@ def test_the_readme_has_its_two_commands_first() -> None:
 
 @pytest.mark.slow
 def test_every_readme_example_runs_as_written(tmp_path: Path) -> None:
-    (tmp_path / "maps").symlink_to(REPO / "maps")
     _my_arm(tmp_path / "my_arm.urdf")
     ran = 0
     printed: dict[str, str] = {}   # a command's line -> its stdout
