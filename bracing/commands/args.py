@@ -46,7 +46,7 @@ def add_robot_flags(p: argparse.ArgumentParser, note: str = "") -> None:
     simulate, replay, optimize, sweep, brace-map and pose take the same flags."""
     tail = f" ({note})" if note else ""
     p.add_argument("--robot", help="URDF path, robots/ name or example-robot-data arm (ur5, "
-                                   f"panda; `bracing robots` lists them){tail}")
+                                   f"panda; bracing robots lists them){tail}")
     p.add_argument("--brace", metavar="POINT[,POINT...]",
                    help="brace point(s), one per brace of the scenario: a frame name, or a link "
                         f"and an offset [m] in its frame as LINK+[x,y,z]{tail}")
