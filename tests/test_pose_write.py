@@ -128,3 +128,15 @@ def test_every_scenario_round_trips_through_the_writer(name: str) -> None:
 
     sc = load_scenario(name, ['description="a \\"quoted\\" \\\\ line\\nand DEL \\u007f, é"'])
     assert from_dict(tomllib.loads(toml_text(sc.to_dict(), "a header"))) == sc
+
+
+def test_a_working_folder_path_is_kept_when_the_file_goes_elsewhere(tmp_path: Path) -> None:
+    """``--set robot=tele.urdf`` is the working folder's file; written into a folder that does
+    not hold it, the file names it by its absolute path and runs from anywhere."""
+    (tmp_path / "tele.urdf").write_text(telescope_arm_urdf())
+    (tmp_path / "out").mkdir()
+    _ok(_bracing("pose", "fig4_braced", "--set", "robot=tele.urdf", "--brace", "elbow",
+                 "--hand", "tool", f"--q={TELE_Q}", "--write", "out/x.toml", cwd=tmp_path))
+    assert tomllib.loads((tmp_path / "out" / "x.toml").read_text())["robot"] == \
+        str(tmp_path / "tele.urdf")
+    _ok(_bracing("simulate", "x.toml", "--set", "duration_s=1", "--quiet", cwd=tmp_path / "out"))

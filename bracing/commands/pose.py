@@ -173,7 +173,7 @@ def written_scenario(scenario: Scenario, theta: np.ndarray, out: dict[str, Any],
         BracingError: the scenario at this pose does not build (the message says why).
     """
     from bracing.errors import BracingError
-    from bracing.scenario import map_paths
+    from bracing.scenario import map_paths, resolve_paths
     from bracing.simulation import Simulation
 
     q = [float(x) for x in theta]
@@ -187,7 +187,8 @@ def written_scenario(scenario: Scenario, theta: np.ndarray, out: dict[str, Any],
         except BracingError as exc:
             raise type(exc)(f"--write: the scenario at --q does not run {mode}: {exc}") from None
     folder = Path(os.path.abspath(path)).parent
-    return map_paths(sc.to_dict(), lambda value, kind: _path_for(value, folder))
+    data = resolve_paths(sc.to_dict(), Path.cwd())   # a --set path is the working folder's
+    return map_paths(data, lambda value, kind: _path_for(value, folder))
 
 
 def write_scenario_file(path: str, data: dict[str, Any], command: str) -> Path:
