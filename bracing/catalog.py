@@ -13,8 +13,8 @@ kinematic tree alone:
   the chain at the joint that carries them;
 - **hand candidates** are the link and tool frames that the chain's last joint carries, the
   deepest first (a tool frame such as UR's ``tool0`` or Panda's ``panda_hand_tcp`` before the
-  flange link it hangs from), those named for a finger or gripper last, the payload's frame
-  (``payload``) left out;
+  flange link it hangs from), those named for a finger or a sensor (camera, range finder,
+  accelerometer, ...) last, the payload's frame (``payload``) left out;
 - **brace candidates** are the link and marker frames carried by the middle of the chain: its
   joints after the first and before the last (the paper braces link 2 of 4), or the first
   joint's for a two-joint chain.
@@ -33,12 +33,14 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from bracing.errors import BracingError
+from bracing.errors import BracingError, InvalidURDF
 from bracing.model import DEFAULT_PAYLOAD_FRAME, RobotModel, joint_kinds, quiet_stderr
 from bracing.robots import ERD_ARMS, ROBOTS_DIR, erd_share, local_robot_names, resolve_robot
 
 #: words in a last joint's name that make it a gripper's, not the arm's
 GRIPPER_WORDS = ("finger", "gripper")
+#: words in a frame's name that make it a poor hand candidate (listed last): a finger, a sensor
+OFF_HAND_WORDS = ("finger", "camera", "range", "accelerometer", "imu", "sensor", "laser")
 #: the most candidates listed per kind
 MAX_CANDIDATES = 6
 
@@ -131,11 +133,11 @@ def candidates(model: pin.Model) -> tuple[list[str], list[str]]:
     ids = {f.name: i for i, f in enumerate(model.frames)}
     on_hand = [f.name for f in _frames_on(model, chain[-1:]) if f.name != DEFAULT_PAYLOAD_FRAME]
 
-    def gripper(name: str) -> bool:
-        return any(w in name.lower() for w in GRIPPER_WORDS)
+    def off_hand(name: str) -> bool:
+        return any(w in name.lower() for w in OFF_HAND_WORDS)
 
     hand = sorted(dict.fromkeys(on_hand),
-                  key=lambda n: (gripper(n), -_frame_depth(model, ids[n]), -ids[n]))
+                  key=lambda n: (off_hand(n), -_frame_depth(model, ids[n]), -ids[n]))
     brace = list(dict.fromkeys(f.name for f in _frames_on(model, middle)))
     return brace[:MAX_CANDIDATES], hand[:MAX_CANDIDATES]
 
@@ -150,7 +152,8 @@ def describe(spec: str) -> RobotInfo:
     """What ``bracing robots`` tells of the robot ``spec`` (a name, ``erd:NAME`` or a path).
 
     Raises:
-        BracingError: ``spec`` names no robot (unknown name, no such file).
+        BracingError: ``spec`` names no robot (unknown name, no such file), or its URDF does
+            not parse (an arm that parses but cannot be used has ``error`` set instead).
     """
     src = resolve_robot(spec)
     base = RobotInfo(spec, _source_of(spec, src.urdf_path), str(src.urdf_path))
@@ -159,7 +162,7 @@ def describe(spec: str) -> RobotInfo:
             model = pin.buildModelFromUrdf(str(src.urdf_path))
     except (ValueError, RuntimeError) as exc:
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        return RobotInfo(**{**base.__dict__, "error": f"the URDF does not parse: {first}"})
+        raise InvalidURDF(f"robot: URDF '{spec}' does not parse: {first}") from None
     names = tuple(str(model.names[j]) for j in range(1, model.njoints))
     chain = tuple(str(model.names[j]) for j in arm_chain(model)) if model.njoints > 1 else ()
     brace, hand = candidates(model) if model.njoints > 1 else ([], [])

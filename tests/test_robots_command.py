@@ -109,9 +109,26 @@ def test_the_text_lists_each_arm_and_how_to_use_it() -> None:
     assert "--robot NAME_OR_URDF --brace FRAME --hand FRAME" in out
 
 
-def test_an_unknown_robot_is_one_line() -> None:
-    proc = _bracing("robots", "no_such_arm")
-    assert proc.returncode == 2
+def test_baxter_by_path_gets_its_left_arm_and_gripper() -> None:
+    """A two-armed robot with a head, sensors on its hands and grippers: the first arm's chain,
+    its gripper frame first among the hand candidates, the sensors after it."""
+    from bracing.robots import erd_share
+
+    urdf = erd_share() / "example-robot-data/robots/baxter_description/urdf/baxter.urdf"
+    proc = _bracing("robots", str(urdf), "--json")
+    assert proc.returncode == 0, proc.stderr
+    (baxter,) = json.loads(proc.stdout)["robots"]
+    assert baxter["chain"] == ["left_s0", "left_s1", "left_e0", "left_e1", "left_w0", "left_w1",
+                               "left_w2"]
+    assert baxter["hand_candidates"][0] == "left_gripper"
+    assert "left_lower_elbow" in baxter["brace_candidates"]
+
+
+@pytest.mark.parametrize("robot, says", [("no_such_arm", "unknown robot 'no_such_arm'"),
+                                         ("bad.urdf", "URDF 'bad.urdf' does not parse")])
+def test_a_robot_that_is_not_one_is_one_line(robot: str, says: str, tmp_path: Path) -> None:
+    (tmp_path / "bad.urdf").write_text("not xml\n")
+    proc = _bracing("robots", robot, cwd=tmp_path)
+    assert proc.returncode == 2 and proc.stdout == ""
     err = proc.stderr.strip()
-    assert len(err.splitlines()) == 1 and "unknown robot 'no_such_arm'" in err
-    assert "erd:ur10" in err
+    assert len(err.splitlines()) == 1 and says in err and "Traceback" not in err
