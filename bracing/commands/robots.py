@@ -22,8 +22,7 @@ Candidates come from the URDF's tree: the arm's chain runs from the base to its 
 (a gripper's finger joints left out); hand candidates are the frames its last joint carries,
 the deepest (a tool frame) first and those named for a finger or a sensor last; brace
 candidates are the frames of the joints between its first and its last (docs/assumptions.md,
-row 41). Any frame, or a point on a link as
-LINK+[x,y,z], may be named instead."""
+row 41). Any frame, or a point on a link as LINK+[x,y,z], may be named instead."""
 
 
 def register(sub: Any) -> None:
