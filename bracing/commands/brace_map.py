@@ -11,7 +11,7 @@ import json
 import math
 from typing import Any
 
-from bracing.commands.args import overrides_of, positive_int
+from bracing.commands.args import add_robot_flags, positive_int, scenario_overrides
 from bracing.commands.optimize import add_executor_arguments, executor_of
 from bracing.errors import InvalidParameter
 
@@ -56,6 +56,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--max-evaluations", metavar="N", default=None,
                    help="most runs per cell (default 25; spatial 45)")
     p.add_argument("--json", action="store_true", help="print the map's rows as JSON")
+    add_robot_flags(p)
     add_executor_arguments(p)
     p.set_defaults(func=run)
 
@@ -151,7 +152,7 @@ def run(args: argparse.Namespace) -> int:
     brace_map = compute_map(
         scenario=args.scenario, centers_y_m=centers, center_z_m=_z(args.center_z),
         payloads_kg=payloads, yd2_range_m=yd2, brace_ranges_m=ranges or None,
-        overrides=overrides_of(args.overrides), engine=args.engine,
+        overrides=scenario_overrides(args, args.scenario), engine=args.engine,
         executor=executor_of(args), scan=positive_int(args.scan, "--scan"),
         max_evaluations=positive_int(args.max_evaluations, "--max-evaluations"),
         progress=not args.no_progress)
