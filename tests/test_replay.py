@@ -684,6 +684,21 @@ def test_cli_robot_flags_apply_to_a_scenario_source(tmp_path: Path) -> None:
     np.testing.assert_array_equal(run.hand_point_m, [0.0, 0.0, 0.1])
 
 
+def test_cli_replays_a_free_run_whose_robot_lacks_the_brace_frames(tmp_path: Path) -> None:
+    """A free run drops the brace points its robot does not have (the UR5 table scenario on
+    example-robot-data's Kinova: no ``forearm_link``); its folder and the scenario itself replay
+    without them, as the run had them, instead of failing on the missing frame."""
+    out = tmp_path / "run"
+    flags = ["--robot", "kinova", "--hand", "j2s6s200_end_effector", "--set", "duration_s=0.3",
+             "--set", "initial_q_rad=[]"]
+    assert cli.main(["simulate", "ur5_table_free", *flags, "--out", str(out)]) == 0
+    assert cli.main(["replay", str(out), "--fps", "10", "--html", str(tmp_path / "a.html")]) == 0
+    assert cli.main(["replay", "ur5_table_free", *flags, "--fps", "10",
+                     "--html", str(tmp_path / "b.html")]) == 0
+    run = ReplayRun.from_output_dir(out)
+    assert run.brace_frames == () and run.fn.shape[1] == 0
+
+
 def test_cli_replay_help_is_plain_text(capsys) -> None:
     with pytest.raises(SystemExit):
         cli.main(["replay", "--help"])

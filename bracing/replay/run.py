@@ -205,6 +205,10 @@ class ReplayRun:
             offsets.append(np.zeros(3) if point is None else
                            numbers(f"braces[{j}].point_m", point, (3,)))
         p = _count_columns(cols, "fn")
+        if p == 0 and mode_of(sc) == "free" and frames and "brace1_x" not in cols:
+            # a free run whose robot lacks the scenario's brace points ran without them (the
+            # time series records none): it is replayed without them too
+            frames, surfaces, offsets = [], [], []
         if p not in (0, len(frames)):
             raise ReplayError(f"replay: {ts_path} has {p} columns fn1..fn{p} but {sc_path} lists "
                               f"{len(frames)} braces")
@@ -214,7 +218,7 @@ class ReplayRun:
             center = np.array([0.0, center[0], center[1]])
         elif "normal" in get("target"):
             normal = numbers("target.normal", get("target.normal"), (3,))
-        name, mode = str(get("name")), str(sc.get("mode", ""))
+        name, mode = str(get("name")), mode_of(sc)
         try:
             return cls(
                 label=label if label is not None else (f"{name} ({mode})" if mode else name),
@@ -238,6 +242,11 @@ class ReplayRun:
             )
         except InvalidParameter as exc:
             raise ReplayError(f"replay: {folder}: {exc}") from None
+
+
+def mode_of(scenario: dict[str, Any]) -> str:
+    """The ``mode`` field of a run's scenario.json, or "" when it has none."""
+    return str(scenario.get("mode", ""))
 
 
 def _count_columns(cols: dict[str, np.ndarray], prefix: str) -> int:
