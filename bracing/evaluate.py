@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import enum
 import itertools
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -216,12 +217,31 @@ def pre_run_status(setup: RunSetup) -> tuple[str, str]:
     return "", ""
 
 
+#: a point's override of an initial brace or hand position (``hand.initial_m``,
+#: ``braces.0.initial_m.1``, ...)
+_INITIAL_POINT = re.compile(r"^(hand|braces\.\d+)\.initial_m(\.\d+)?$")
+
+
+def point_overrides(overrides: Sequence[str]) -> list[str]:
+    """A point's overrides as the study runs them: a point that moves an initial brace or hand
+    position (and does not give ``initial_q_rad`` itself) places the arm by inverse kinematics,
+    ``initial_q_rad=[]`` (seeded by ``ik_seed_q_rad``), where a fixed ``initial_q_rad`` of the
+    scenario would otherwise start every point at one pose and ignore the moved position
+    (docs/assumptions.md, row 58)."""
+    items = list(overrides)
+    keys = [item.partition("=")[0].strip() for item in items]
+    if any(_INITIAL_POINT.match(k) for k in keys) and "initial_q_rad" not in keys:
+        items.append("initial_q_rad=[]")
+    return items
+
+
 def build(scenario: str | Scenario, overrides: Sequence[str] = ()) -> Simulation | PointOutcome:
     """Step 1: the run of a point on the robot parsed once per process, or the outcome of a
-    point that cannot be built."""
+    point that cannot be built (its overrides as :func:`point_overrides` gives them)."""
     try:
-        sc = (load_scenario(scenario, list(overrides)) if isinstance(scenario, str)
-              else scenario.with_overrides(list(overrides)))
+        items = point_overrides(overrides)
+        sc = (load_scenario(scenario, items) if isinstance(scenario, str)
+              else scenario.with_overrides(items))
         return Simulation(sc, robot=parsed_robot(sc))
     except BracingError as exc:
         return PointOutcome(status_of_build_error(exc), str(exc))

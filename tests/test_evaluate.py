@@ -21,6 +21,7 @@ from bracing.evaluate import (
 from bracing.experiments.optimum import evaluate_point, sweep_row
 from bracing.optimize.evaluate import EvalPoint
 from bracing.optimize.evaluate import evaluate as optimizer_evaluate
+from bracing.scenario import load_scenario
 from bracing.sweep import SweepPoint
 
 SHORT = ("duration_s=4",)
@@ -84,3 +85,28 @@ def test_a_point_that_cannot_be_built_keeps_its_message() -> None:
     assert "no_such_arm.urdf" in out.reason
     with pytest.raises(InvalidParameter, match="--engine: must be one of native, python"):
         evaluate("fig16_base", [], engine="cuda")
+
+
+def test_a_point_that_moves_an_initial_position_is_placed_by_the_inverse_kinematics() -> None:
+    """A scenario written at a pose (``initial_q_rad`` fixed, as ``bracing pose --write`` does)
+    and a study point that moves the brace's initial position: the point starts where it says,
+    not at the written pose (the moved position would otherwise be ignored, with a warning no
+    study shows). The brace point's position at t = 0 is checked against the chain's own
+    trigonometry (y = -L (sin q1 + sin(q1 + q2)), z = L (cos q1 + cos(q1 + q2)))."""
+    from bracing.evaluate import point_overrides
+    from bracing.simulation import Simulation
+
+    base = load_scenario("fig4_braced", ["duration_s=0.2"])
+    q0 = Simulation(base).q0
+    fixed = base.with_overrides([f"initial_q_rad={list(map(float, q0))}"])
+    moved = ["braces.0.initial_m.0=0.5", "braces.0.target_m.0=0.5"]
+    assert point_overrides(moved) == [*moved, "initial_q_rad=[]"]
+    assert point_overrides([*moved, "initial_q_rad=[0,1,2,3]"])[-1] == "initial_q_rad=[0,1,2,3]"
+    assert point_overrides(["payload_kg=0.2"]) == ["payload_kg=0.2"]
+    sim = build(fixed, moved)
+    assert isinstance(sim, Simulation)
+    q1, q2 = sim.q0[0], sim.q0[1]
+    y = -LINK_L * (np.sin(q1) + np.sin(q1 + q2))
+    z = LINK_L * (np.cos(q1) + np.cos(q1 + q2))
+    assert abs(y - 0.5) < 1e-9 and abs(z) < 1e-9
+    assert abs(-LINK_L * (np.sin(q0[0]) + np.sin(q0[0] + q0[1])) - 0.4) < 1e-9   # the pose's 0.4
