@@ -64,8 +64,11 @@ def test_a_spatial_arm_from_its_pose_runs_braced(capsys: pytest.CaptureFixture[s
 
 @pytest.mark.parametrize("q, says", [("1,2", "need 4 finite numbers"),
                                      ("1,2,x,4", "separated by commas"),
-                                     ("9,0,0,0", "outside its limits")])
+                                     ("9,0,0,0", "outside its limits"),
+                                     (",".join(["1"] * 3000), "need 4 finite numbers"),
+                                     ("x" * 5000, "separated by commas")])
 def test_bad_angles_get_one_line(q: str, says: str, capfd: pytest.CaptureFixture[str]) -> None:
     assert main(["pose", "fig4_braced", "--q", q]) == 2
     err = capfd.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and says in err and err.startswith("bracing: error: --q")
+    assert len(err) < 300   # a long --q is shown shortened, not echoed whole

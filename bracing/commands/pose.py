@@ -57,17 +57,18 @@ def register(sub: Any) -> None:
 def _angles(text: str, robot: RobotModel) -> np.ndarray:
     import numpy as np
 
-    from bracing.errors import InvalidParameter
+    from bracing.errors import InvalidParameter, one_line
 
     n = robot.n
+    shown = one_line(text, limit=80)   # a long --q is shown shortened
     try:
         values = [float(v) for v in text.replace("[", "").replace("]", "").split(",")]
     except ValueError:
-        raise InvalidParameter(f"--q: need {n} numbers separated by commas, got '{text}'") from None
+        raise InvalidParameter(f"--q: need {n} numbers separated by commas, got '{shown}'") from None
     q = np.asarray(values)
     if q.shape != (n,) or not np.all(np.isfinite(q)):
         raise InvalidParameter(f"--q: need {n} finite numbers (joints "
-                               f"{', '.join(robot.joint_names)}), got {len(values)}: '{text}'")
+                               f"{', '.join(robot.joint_names)}), got {len(values)}: '{shown}'")
     j = robot.first_outside_limits(q)
     if j is not None:
         lo, hi = robot.position_limits()
