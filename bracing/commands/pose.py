@@ -64,7 +64,8 @@ def _angles(text: str, robot: RobotModel) -> np.ndarray:
     try:
         values = [float(v) for v in text.replace("[", "").replace("]", "").split(",")]
     except ValueError:
-        raise InvalidParameter(f"--q: need {n} numbers separated by commas, got '{shown}'") from None
+        raise InvalidParameter(
+            f"--q: need {n} numbers separated by commas, got '{shown}'") from None
     q = np.asarray(values)
     if q.shape != (n,) or not np.all(np.isfinite(q)):
         raise InvalidParameter(f"--q: need {n} finite numbers (joints "

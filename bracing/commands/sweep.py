@@ -51,10 +51,11 @@ brace position with the least bracing energy E* (Eq. 35).
 Each finished point is appended to the CSV file --out at once (columns key, yd2_m, yc_m, zc_m,
 payload_kg, status, reason, E_star_J, E_total_J, rms_hand_error_m, mean_fn_N, wall_time_s); a
 point that cannot run is kept with its status (unreachable, singular, bad_input, flat,
-painleve, lift_off, diverged, a limit kind with limits = "stop", error) and reason. Rerunning the same command resumes: finished points are not run again and
-new grid values are added. Next to the CSV, FILE.csv.provenance.json records what produced it
-(scenario after --set, robot and its URDF hash, engine, bracing version); a rerun with other
-settings is refused, so use another --out for them. --out must be a new or empty file or a
+painleve, lift_off, diverged, a limit kind with limits = "stop", error) and reason. Rerunning
+the same command resumes: finished points are not run again and new grid values are added.
+Next to the CSV, FILE.csv.provenance.json records what produced it (scenario after --set, robot
+and its URDF hash, engine, bracing version); a rerun with other settings is refused, so use
+another --out for them. --out must be a new or empty file or a
 store that a sweep wrote (its header and record); anything else (a user's file, a folder, a
 device, a FIFO) is refused and left as it is. In Python, bracing.sweep.load(FILE.csv) gives the
 rows as a pandas DataFrame.
