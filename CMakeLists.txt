@@ -85,6 +85,7 @@ nanobind_add_module(_native NOMINSIZE
   src/control.cpp
   src/estimator.cpp
   src/placement.cpp
+  src/sensors.cpp
   src/closed_loop.cpp
   src/integrate.cpp
   src/events.cpp

@@ -1,8 +1,9 @@
 """The closed loop as one right-hand side dy/dt = f(t, y) (the Python twin of
 ``src/closed_loop.cpp``): the plant of Eq. 1 and 20-22 with the brace points in contact, the
 controller of Eq. 23-25 / 31 with the points it braces and its own payload (m(t) or the estimate),
-the payload estimator, the online brace placement and the energy quadratures of Eq. 29-30 and the
-power balance (:mod:`bracing.problem` states every equation).
+the payload estimator, the online and seeking brace placement, the current sensors' noise and the
+energy quadratures of Eq. 29-30 and the power balance (:mod:`bracing.problem` states every
+equation).
 
 :class:`ClosedLoop` composes the classes of the equations (:mod:`bracing.constraint`,
 :mod:`bracing.dynamics`, :mod:`bracing.motor`, :mod:`bracing.control`, :mod:`bracing.estimator`,
@@ -13,7 +14,8 @@ operations in the same order, so the same numbers bit for bit, at a third of the
 ``fused=False``; tests/test_python_engine.py holds the copy to the classes.
 
 State y = (theta (n), theta_dot (n), i (n), [p_hat (n), m_hat (1)] with the estimator,
-[b_k (3) per online brace], E_in (n), losses (4)) (:class:`Layout`; the C++ core's order).
+[b_k (3) per online or seeking brace], E_in (n), losses (4)) (:class:`Layout`; the C++ core's
+order).
 Names: q is Pinocchio's configuration (:meth:`ClosedLoop.q_of`), dtheta the joint rates.
 """
 
@@ -33,6 +35,7 @@ from bracing.motor import DriveParameters, VoltageLaw
 from bracing.placement import PlacementMap, placement_rate
 from bracing.problem import Problem
 from bracing.rigid_body import positions
+from bracing.sensors import SensorNoise
 
 Points = tuple[int, ...]
 
@@ -49,7 +52,9 @@ class Layout:
         k = self.p_hat.stop
         self.m_hat = k if problem.estimator else -1
         k += 1 if problem.estimator else 0
-        self.online = [int(j) for j in np.flatnonzero(problem.online)]
+        # the braces whose target is a state: online (the map) or seeking (the planner's goal)
+        self.online = [int(j) for j in np.flatnonzero(np.logical_or(problem.online,
+                                                                     problem.seek))]
         self.b = {j: slice(k + 3 * c, k + 3 * c + 3) for c, j in enumerate(self.online)}
         k += 3 * len(self.online)
         self.energy = slice(k, k + n)
@@ -109,6 +114,15 @@ class ClosedLoop:
                     for nv, d in zip(pr.normals, pr.offsets, strict=True)]
         self.constraint = BraceConstraint([int(f) for f in pr.brace_fids], surfaces,
                                           [float(k) for k in pr.friction_K], pr.slip_width_mps)
+        # the friction the controller believes (its Eq. 19); the plant's when they agree
+        self.ctrl_constraint = (self.constraint if np.array_equal(pr.control_friction_K,
+                                                                  pr.friction_K)
+                                else BraceConstraint([int(f) for f in pr.brace_fids], surfaces,
+                                                     [float(k) for k in pr.control_friction_K],
+                                                     pr.slip_width_mps))
+        # the current sensors: i_meas = i + sigma n(t) (bracing/sensors.py)
+        self.noise = (SensorNoise(int(pr.noise_seed), pr.n, float(pr.noise_dt_s))
+                      if pr.current_noise_A > 0 else None)
         target = CircleTarget.from_vectors(pr.circle_center_m, pr.circle_u_m, pr.circle_v_m,
                                            pr.circle_omega)
         self.hand = HandTask(target, pr.hand_Kp, pr.hand_Kd)
@@ -124,8 +138,11 @@ class ClosedLoop:
                                                        pr.estimate_max_kg))
                          if pr.estimator else None)
         self.maps = {k: PlacementMap(pr.placement_payload_kg, pr.placement_target_m[k])
-                     for k in self.layout.online}
-        self._dyn: dict[tuple[int, Points], CoupledDynamics] = {}
+                     for k in np.flatnonzero(pr.online).tolist()}
+        #: the seeking braces' goals g_k (3,) [m]; the engine sets them at the re-plan instants
+        self.goals = {k: np.array(pr.brace_target_m[k], dtype=float)
+                      for k in np.flatnonzero(pr.seek).tolist()}
+        self._dyn: dict[tuple[int, int, Points], CoupledDynamics] = {}
         self._ctrl: dict[Points, BracingController] = {}
         self._plans: dict[tuple[Points, Points], SetPlan] = {}
         # continuous joints: q = (cos theta, sin theta) at these coordinates (problem.py)
@@ -140,12 +157,15 @@ class ClosedLoop:
         self.sample_data = self.plant.model.createData()
 
     # ---------------------------------------------------------------------------- pieces
-    def dynamics(self, arm: PayloadArm, points: Points) -> CoupledDynamics:
-        """Eq. 20-22 on ``arm`` with the brace points ``points`` (cached per set)."""
-        key = (id(arm), points)
+    def dynamics(self, arm: PayloadArm, points: Points,
+                 constraint: BraceConstraint | None = None) -> CoupledDynamics:
+        """Eq. 20-22 on ``arm`` with the brace points ``points`` of ``constraint`` (the plant's
+        by default; cached per set)."""
+        full = self.constraint if constraint is None else constraint
+        key = (id(arm), id(full), points)
         if key not in self._dyn:
             pr = self.problem
-            cons = self.constraint.subset(list(points)) if points else None
+            cons = full.subset(list(points)) if points else None
             robot = SimpleNamespace(model=arm.model, hand_fid=arm.hand_fid, n=pr.n)
             self._dyn[key] = CoupledDynamics(robot, self.drive, cons,  # type: ignore[arg-type]
                                              pr.baumgarte_alpha, pr.baumgarte_beta,
@@ -177,9 +197,16 @@ class ClosedLoop:
         db = np.zeros_like(b)
         for k in lay.online:
             b[k] = y[lay.b[k]]
-            db[k] = placement_rate(b[k], self.maps[k].target(m_ctrl),
-                                   pr.placement_time_constant_s, pr.placement_speed_mps)
+            goal = self.goals[k] if k in self.goals else self.maps[k].target(m_ctrl)
+            db[k] = placement_rate(b[k], goal, pr.placement_time_constant_s,
+                                   pr.placement_speed_mps)
         return b, db
+
+    def measured_current(self, t: float, i: np.ndarray) -> np.ndarray:
+        """The currents the controller reads at t [s]: i + sigma n(t) [A] (i without noise)."""
+        if self.noise is None:
+            return i
+        return i + self.problem.current_noise_A * np.array(self.noise.at(t))
 
     def q_of(self, theta: np.ndarray) -> np.ndarray:
         """Pinocchio's q (nq,) of the joint angles theta (n,) [rad] (see :mod:`bracing.problem`)."""
@@ -198,10 +225,13 @@ class ClosedLoop:
         if plan is None:
             pr, idx = self.problem, list(control)
             gravity = pr.free_gravity_compensation and not control
+            own = self.ctrl_constraint
             if pr.estimator:
-                ctrl: CoupledDynamics | None = self.dynamics(self.ctrl_arm, control)
+                ctrl: CoupledDynamics | None = self.dynamics(self.ctrl_arm, control, own)
+            elif control != contact or own is not self.constraint:
+                ctrl = self.dynamics(self.plant, control, own)
             else:
-                ctrl = self.dynamics(self.plant, control) if control != contact else None
+                ctrl = None
             plan = self._plans[key] = SetPlan(
                 plant=self.dynamics(self.plant, contact), ctrl=ctrl,
                 controller=self.controller(control) if control else None, control_idx=idx,
@@ -262,7 +292,8 @@ class ClosedLoop:
             b, db = self.targets(y, m_ctrl)
             idx = plan.control_idx
             tau = plan.controller.torque(t, st_c, b[idx], db[idx])
-        v = self.voltage_law.voltage(tau, dtheta, i)         # Eq. 25 (or a current loop)
+        i_meas = self.measured_current(t, i)                # what the controller reads
+        v = self.voltage_law.voltage(tau, dtheta, i_meas)    # Eq. 25 (or a current loop)
         tau_m = self.drive.torque(i)                                       # Eq. 20
         ddtheta, fn = plan.plant.accelerations(st, tau_m)                  # Eq. 1, 20 (Painlevé)
         if not rates:
@@ -272,7 +303,8 @@ class ClosedLoop:
             bt = st.brace
             tau_c = ((bt.Jc_T - bt.Jt_T * bt.K).dot(fn) if bt is not None
                      else np.zeros(pr.n))
-            dp, dm, _ = self.observer.rates(q, dtheta, tau_m, tau_c, y[lay.p_hat], m_ctrl)
+            dp, dm, _ = self.observer.rates(q, dtheta, self.drive.torque(i_meas), tau_c,
+                                            y[lay.p_hat], m_ctrl)
             parts += [dp, np.array([dm])]
         if lay.online:
             db = self.targets(y, m_ctrl)[1]

@@ -191,9 +191,10 @@ class FusedPointLoop:
             tau = (Cq * (rhs / Mc) if self.weighted else B / float(B.dot(B)) * rhs) + p
         if self.effort is not None:
             tau = np.minimum(np.maximum(tau, -self.effort), self.effort)
+        i_meas = loop.measured_current(t, i)                # what the controller reads
         v = self.Kv * tau                                   # Eq. 25 (or a current loop)
         if self.current_loop:
-            v = v + self.Km * dtheta + self.Ki * (tau / self.Km - i)
+            v = v + self.Km * dtheta + self.Ki * (tau / self.Km - i_meas)
         if self.v_low is not None and self.v_high is not None:
             v = np.minimum(np.maximum(v, self.v_low), self.v_high)
         tau_m = self.Km * i
@@ -222,7 +223,8 @@ class FusedPointLoop:
                 for vj, ij, dj, Rj, Kj, Lj in zip(vl, il, dql, R_, Km_, iL_, strict=True)]
         if loop.observer is not None:
             tau_c = (Jc_T - Jt_T * K) * f if brace is not None else np.zeros(n)
-            dp, dm, _ = loop.observer.rates(q, dtheta, tau_m, tau_c, y[lay.p_hat], m_ctrl)
+            dp, dm, _ = loop.observer.rates(q, dtheta, self.Km * i_meas, tau_c, y[lay.p_hat],
+                                            m_ctrl)
             out += dp.tolist()
             out.append(dm)
         if lay.online:

@@ -51,11 +51,15 @@ def timeseries_columns(result: SimulationResult) -> tuple[list[str], np.ndarray]
     if len(result.payload_est_kg) == len(result.t) and sc.estimator.enabled:
         names.append("payload_est_kg")
         cols.append(result.payload_est_kg[:, None])
+    goals = result.brace_goal()
     for k, b in enumerate(sc.braces[:nb]):
-        if b.placement == "online":
+        if b.placement in ("online", "seek"):
             names += [f"brace{k + 1}_target_x", f"brace{k + 1}_target_y",
                       f"brace{k + 1}_target_z"]
             cols.append(result.brace_target[:, k, :])
+        if b.placement == "seek":      # the planner's goal, towards which the target moves
+            names += [f"brace{k + 1}_goal_x", f"brace{k + 1}_goal_y", f"brace{k + 1}_goal_z"]
+            cols.append(goals[:, k, :])
     return names, np.hstack(cols)
 
 

@@ -104,4 +104,7 @@ def summarize(result: SimulationResult) -> dict[str, Any]:
         out["final_payload_kg"] = float(result.payload_kg[-1])
     if sc.estimator.enabled:
         out["final_payload_est_kg"] = float(result.payload_est_kg[-1])
+    if any(b.placement == "seek" for b in sc.braces[:result.brace.shape[1]]):
+        out["final_brace_target_m"] = result.brace_target[-1].tolist()
+        out["seek_plans"] = result.plans
     return out

@@ -65,9 +65,10 @@ for p = 1), r_min the smallest eigenvalue of (M_c P + (M_c P)^T) / 2 (M_c[0, 0] 
 Controller
 ----------
 The controller uses its own model: payload m(t) (the plant's, ``estimator`` off) or the estimate
-m_hat (``estimator`` on); its M, nle, g, B, a, A are computed like the plant's with that payload
-and with the *control* set of brace points (control contains contact; it also holds points that
-have just lifted off and are still braced, see lift-off below).
+m_hat (``estimator`` on); its M, nle, g, B, a, A are computed like the plant's with that payload,
+with the *control* set of brace points (control contains contact; it also holds points that
+have just lifted off and are still braced, see lift-off below) and with the friction
+coefficients it believes, ``control_friction_K`` (in A of Eq. 19; the plant has ``friction_K``).
 
 Hand target (Eq. 26-27): r_d = c + cos(w t) rho_u + sin(w t) rho_v,
 rdot_d = w (cos(w t) rho_v - sin(w t) rho_u); hand r_h, J_h (3, n) at ``hand_fid``.
@@ -85,12 +86,19 @@ Free (control set empty), Eq. 31:  tau = J_h^T [Kp_h (r_d - r_h) + Kd_h (rdot_d 
 Actuator limits, only with ``saturate``: tau_j clipped to +-``effort_limit_Nm[j]``, then
 v = K_v tau (Eq. 25), then v_j clipped to +-``voltage_limit_V[j]`` (inf means no limit).
 A current-controlled drive (``current_loop_gain_V_per_A`` K_i > 0 for any joint): before the
-voltage clip, v = K_v tau + K_m theta_dot + K_i (tau / K_m - i) (all joints, elementwise).
+voltage clip, v = K_v tau + K_m theta_dot + K_i (tau / K_m - i_meas) (all joints, elementwise).
+
+Sensor noise: the controller reads the currents i_meas = i + sigma n(t) (sigma =
+``current_noise_A``; 0: i_meas = i), n_j(t) the seeded noise of :mod:`bracing.sensors` (a C^2
+cubic B-spline through N(0, 1) values at knots ``noise_dt_s`` apart, seed ``noise_seed``,
+channel j; identical in both engines): in the current loop above, in the estimator's
+tau_m = K_m i_meas, and in the start currents of every seek prediction. The plant's Eq. 20-21
+and the energy quadratures use the true i.
 Joint position/velocity limits are not part of the engines (checked on the samples afterwards).
 
 Payload estimator (``estimator`` on): a generalized-momentum observer on the payload-0 model.
-With p_0 = M_0 theta_dot and the measured contact torque tau_c = (J_c^T - J_t^T K) f_n (the
-plant's, contact set), the state p_hat (n) obeys
+With p_0 = M_0 theta_dot, the measured motor torque tau_m = K_m i_meas and the measured contact
+torque tau_c = (J_c^T - J_t^T K) f_n (the plant's, contact set), the state p_hat (n) obeys
     dp_hat/dt = tau_m + tau_c - D theta_dot + C_0^T theta_dot - g_0 + r,   r = K_O (p_0 - p_hat)
 (C_0 the Coriolis matrix of the payload-0 model, K_O = ``observer_gain_per_s``), p_hat(0) = p_0(0),
 so r -> -(payload torque). With phi = -J_P^T g_w (the static payload regressor),
@@ -108,6 +116,36 @@ clamped at the ends; m_hat = m(t) without estimator):
     u = (T_k(m_hat) - b_k) / tau_b,   bdot_k = u min(1, v_max / |u|)   (0 when u = 0)
 (tau_b = ``placement_time_constant_s``, v_max = ``placement_speed_mps``), b_k(0) =
 ``brace_target_m[k]``. A fixed brace has b_k = ``brace_target_m[k]``, bdot_k = 0.
+
+Seek placement (``seek[k]``; beyond the paper, its Sec. 5): b_k is a state with the same law
+towards a goal g_k instead of the map, u = (g_k - b_k) / tau_b; g_k(0) = ``brace_target_m[k]``.
+The goals are constants of the right-hand side that change only at the re-plan instants
+t_r = r ``seek_replan_s`` (r = 1, 2, ..., t_out[0] < t_r < T), which are breakpoints. At each
+t_r the planner of :mod:`bracing.placement` (:class:`~bracing.placement.SeekPlanner`, the C++
+``SeekPlanner`` of src/placement) decides, from m_c = m_hat(t_r) (m(t_r) without estimator)
+and the contact set:
+- due: never while a brace point is out of contact; else the first time; else when
+  |m_c - m_plan| > ``seek_replan_payload_kg`` (every radius then restarts at
+  ``seek_radius_max_m``); else unless every radius is ``seek_radius_min_m``; else once
+  ``seek_refresh_s`` > 0 has passed since the last plan (t_r - t_plan >= refresh - 1e-9).
+- one coordinate per plan, in turn: (brace k, direction d = ``seek_directions[k, a]``, the
+  non-zero rows of the seek braces in brace order); its radius R; the candidate offsets
+  o_i = clip(s + R linspace(-1, 1, ``seek_candidates``), -range, range) - s, with
+  s = d . (g_k - ``brace_target_m[k]``) and range = ``seek_range_m``; candidates c_i = g_k + o_i d.
+- the cost J_i of a candidate: a *prediction*, the problem of
+  :func:`~bracing.placement.prediction_problem` (the controller's model: estimator off, the
+  payload schedule the constant m_c, ``friction_K`` = ``control_friction_K``, no noise, no seek,
+  ``lift_off_continue`` false, the seek braces online with their goal (brace k: c_i) as a
+  one-point map, t_out = (t_r, t_r + settle, t_r + settle + window) with settle =
+  ``seek_settle_s``, window = ``seek_window_s``), run by the same engine from the state at t_r
+  (theta, theta_dot, i_meas, the targets b; energies 0): J_i = sum_j E_in_j(t_out[2]) -
+  E_in_j(t_out[1]) [J], +inf when it stops (any stop reason) or is not finite.
+- the step o*: j = the first argmin of J; if J_j is infinite, 0; if j is an end or a neighbour is
+  infinite, o_j; else the vertex of the parabola through (o_{j-1}, o_j, o_{j+1}):
+  A = (x1 - x0)(f1 - f2), B = (x1 - x2)(f1 - f0), den = A - B, vertex = x1 - ((x1 - x0) A -
+  (x1 - x2) B) / (2 den), clipped to [x0, x2] (x1 itself unless den < 0).
+- g_k += o* d; R := min(max(2 |o*|, R / 4, R_min), R_max); m_plan = m_c, t_plan = t_r; the next
+  coordinate. Each plan is recorded (``Samples.plans``).
 
 Energy quadratures (Eq. 29-30 and the power balance): d/dt of
 E_in_j = v_j i_j (n), then losses: R i^2 (sum), D theta_dot^2 (sum, D = D + D_m), the friction loss
@@ -147,6 +185,7 @@ followed by `` (stopped at t = {t_last_sample:.2f} s)``.
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -196,6 +235,7 @@ class Problem:
         R: (n,) resistance [ohm].  L: (n,) inductance [H].  Kv: (n,) torque-to-voltage [V/(N m)].
         normals: (p, 3) surface normals n_k [-].  offsets: (p,) d_k [m].
         friction_K: (p,) sliding friction K_k [-] (Eq. 13).
+        control_friction_K: (p,) the K_k the controller believes (its Eq. 19) [-].
         slip_width_mps: w [m/s] of the regularised sliding direction (Eq. 6).
         baumgarte_alpha, baumgarte_beta: constraint stabilisation [1/s].
         painleve_ratio: stop threshold (see Painlevé) [-].
@@ -216,12 +256,23 @@ class Problem:
         estimator: the controller estimates the payload (else it knows m(t)).
         observer_gain_per_s: K_O [1/s].  estimate_time_constant_s: tau_m [s].
         estimate_initial_kg: m_hat(0) [kg].  estimate_max_kg: clip of m_raw [kg].
+        current_noise_A: sigma of the current sensors [A] (0: none).
+        noise_seed: seed of the sensor noise.  noise_dt_s: its knot spacing [s].
         online: (p,) brace targets that follow the map.
         placement_payload_kg: (m,) increasing payload grid of the map [kg].
         placement_target_m: (p, m, 3) brace target per payload [m] (rows of fixed braces unused).
         placement_time_constant_s: tau_b [s].  placement_speed_mps: v_max [m/s].
+        seek: (p,) brace targets the seek planner moves (see "Seek placement").
+        seek_directions: (p, 2, 3) unit search directions in each brace's surface [-] (zero rows
+            unused).
+        seek_replan_s: re-plan period [s].  seek_settle_s, seek_window_s: a prediction's settle
+            and scored window [s].  seek_radius_max_m, seek_radius_min_m: R_max, R_min [m].
+        seek_candidates: predictions per plan (odd, >= 3).  seek_replan_payload_kg: the estimate
+            change that restarts a search [kg].  seek_refresh_s: a converged seek plans again
+            after this long (0: never) [s].  seek_range_m: the largest |d . (g_k - target)| [m].
         rtol, atol: integration tolerances.  max_step_s: largest step [s].
-        t_out: (N,) output times [s], t_out[0] = 0.
+        t_out: (N,) output times [s]; t_out[0] = 0 for a run (a seek prediction starts at its
+            re-plan time, from a given state).
         theta0: (n,) initial joint angles [rad] (theta_dot(0) = 0, i(0) = 0).
     """
 
@@ -242,6 +293,7 @@ class Problem:
     normals: np.ndarray
     offsets: np.ndarray
     friction_K: np.ndarray
+    control_friction_K: np.ndarray
     slip_width_mps: float
     baumgarte_alpha: float
     baumgarte_beta: float
@@ -270,11 +322,25 @@ class Problem:
     estimate_time_constant_s: float
     estimate_initial_kg: float
     estimate_max_kg: float
+    current_noise_A: float
+    noise_seed: int
+    noise_dt_s: float
     online: np.ndarray
     placement_payload_kg: np.ndarray
     placement_target_m: np.ndarray
     placement_time_constant_s: float
     placement_speed_mps: float
+    seek: np.ndarray
+    seek_directions: np.ndarray
+    seek_replan_s: float
+    seek_settle_s: float
+    seek_window_s: float
+    seek_radius_max_m: float
+    seek_radius_min_m: float
+    seek_candidates: int
+    seek_replan_payload_kg: float
+    seek_refresh_s: float
+    seek_range_m: float
     rtol: float
     atol: float
     max_step_s: float
@@ -312,15 +378,27 @@ class Problem:
             return float(ms[k])
         return float(ms[k - 1] + (ms[k] - ms[k - 1]) * (t - t0) / (t1 - t0))
 
+    def replan_times(self) -> np.ndarray:
+        """The seek's re-plan instants r ``seek_replan_s`` in (t_out[0], T) [s] (none without a
+        seek brace)."""
+        t0, T = float(self.t_out[0]), float(self.t_out[-1])
+        if not np.any(self.seek):
+            return np.zeros(0)
+        dt = float(self.seek_replan_s)
+        first, last = math.floor(t0 / dt) + 1, math.ceil(T / dt) - 1
+        times = np.array([r * dt for r in range(first, last + 1)])
+        return times[(times > t0) & (times < T)]
+
     def breakpoints(self) -> np.ndarray:
-        """Times in (0, T) where m(t) has a kink or a step: a new integration segment starts."""
-        T = float(self.t_out[-1])
-        ts = np.unique(self.payload_schedule_t_s)
-        return ts[(ts > 0.0) & (ts < T)]
+        """Times in (t_out[0], T) where m(t) has a kink or a step, and the seek's re-plan
+        instants: a new integration segment starts at each."""
+        t0, T = float(self.t_out[0]), float(self.t_out[-1])
+        ts = np.unique(np.concatenate([self.payload_schedule_t_s, self.replan_times()]))
+        return ts[(ts > t0) & (ts < T)]
 
     def segments(self) -> list[tuple[float, float, float, float]]:
-        """The integration segments (a, b, m(a+), m(b-)) [s, s, kg, kg] from 0 to T."""
-        edges = [0.0, *self.breakpoints().tolist(), float(self.t_out[-1])]
+        """The integration segments (a, b, m(a+), m(b-)) [s, s, kg, kg] from t_out[0] to T."""
+        edges = [float(self.t_out[0]), *self.breakpoints().tolist(), float(self.t_out[-1])]
         return [(a, b, self.payload_at(a), self.payload_at(b, left=True))
                 for a, b in itertools.pairwise(edges)]
 
@@ -358,6 +436,8 @@ class Samples:
         payload_est_kg: (N,) the estimate m_hat [kg] (NaN without estimator).
         brace_target: (N, p, 3) brace targets b_k [m].
         events: contact events ({"t_s", "type", "brace"}).
+        plans: the seek's plans, in time order ({"t_s", "brace", "direction", "payload_kg",
+            "offsets_m", "costs_J", "step_m", "goal_m", "radius_m"}, see "Seek placement").
         stop_reason: None, "painleve", "lift_off" or "diverged".
         stop_message: the message of the module docstring (with the stop time).
         steps, rejected, evaluations, jacobians: integrator counters.
@@ -381,6 +461,7 @@ class Samples:
     payload_est_kg: np.ndarray
     brace_target: np.ndarray
     events: list[dict[str, Any]] = field(default_factory=list)
+    plans: list[dict[str, Any]] = field(default_factory=list)
     stop_reason: str | None = None
     stop_message: str = ""
     steps: int = 0

@@ -33,7 +33,11 @@ class SimulationResult:
         losses: running R i^2, viscous, friction loss and normal-force work (N, 4) [J].
         payload_kg: the payload carried (N,) [kg].
         payload_est_kg: the controller's estimate of it (N,) [kg] (NaN without estimator).
-        brace_target: the brace targets (N, p, 3) [m] (they move with online placement).
+        brace_target: the brace targets (N, p, 3) [m] (they move with online and seek
+            placement).
+        plans: the seek's plans ({"t_s", "brace", "direction", "payload_kg", "offsets_m",
+            "costs_J", "step_m", "goal_m", "radius_m"}, see "Seek placement" in
+            :mod:`bracing.problem`).
         stop_reason: None for a complete run, else ``painleve``, ``lift_off``, ``diverged``, or a
             limit type (``joint_limit``, ``velocity_limit``, ``effort_limit``,
             ``voltage_limit``) with ``limits = "stop"``.
@@ -64,6 +68,7 @@ class SimulationResult:
     payload_kg: np.ndarray = field(default_factory=lambda: np.zeros(0))
     payload_est_kg: np.ndarray = field(default_factory=lambda: np.zeros(0))
     brace_target: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    plans: list[dict[str, Any]] = field(default_factory=list)
     stop_reason: str | None = None
     stop_message: str = ""
     events: list[dict[str, Any]] = field(default_factory=list)
@@ -82,6 +87,19 @@ class SimulationResult:
     @property
     def p(self) -> int:
         return int(self.fn.shape[1])
+
+    def brace_goal(self) -> np.ndarray:
+        """The seeking braces' goals g_k (N, p, 3) [m] at the samples: the goal of the last plan
+        before each sample time (a plan at t_r acts after it), the scenario's target before the
+        first; the other braces' targets (their own law)."""
+        goals = np.array(self.brace_target, dtype=float, copy=True)
+        seek = [k for k, b in enumerate(self.scenario.braces[:goals.shape[1]])
+                if b.placement == "seek"]
+        for k in seek:
+            goals[:, k] = goals[0, k]
+            for plan in (pl for pl in self.plans if pl["brace"] == k):
+                goals[self.t > plan["t_s"], k] = plan["goal_m"]
+        return goals
 
     def summary(self) -> dict[str, Any]:
         """The run's headline numbers, a plain dict of SI values (see :mod:`bracing.metrics`)."""
@@ -114,6 +132,14 @@ class SimulationResult:
             for a, name in enumerate("xyz"):
                 cols[f"brace{k + 1}_{name}_m"] = self.brace[:, k, a]
             cols[f"C{k + 1}_m"] = self.constraint[:, k]
+        goals = self.brace_goal()
+        for k, b in enumerate(self.scenario.braces[:nb]):
+            if b.placement in ("online", "seek"):
+                for a, name in enumerate("xyz"):
+                    cols[f"brace{k + 1}_target_{name}_m"] = self.brace_target[:, k, a]
+            if b.placement == "seek":
+                for a, name in enumerate("xyz"):
+                    cols[f"brace{k + 1}_goal_{name}_m"] = goals[:, k, a]
         for j in range(n):
             cols[f"E{j + 1}_J"] = self.energy_in[:, j]
         cols["E_J"] = self.energy_in.sum(axis=1)

@@ -60,16 +60,21 @@ class Brace:
         target_m: brace position target r_d2 [m] (y_d2 of Eq. 24 is its y); default: initial_m.
         fn_desired_N: f_nd [N] (Eq. 28).
         friction_K: sliding friction coefficient K [-] (Eq. 13), 0 <= K < 1.
+        controller_friction_K: the K [-] the controller believes (its Eq. 19 and the seek's
+            predictions); empty: ``friction_K`` (the paper's controller knows it).
         kp: K_p2y [N/m] of Eq. 24.
         kd: K_d2y [N·s/m] of Eq. 24.
         axes: world axes (0 = x, 1 = y, 2 = z) on which the brace position term of Eq. 24
             acts, always within the surface plane; empty: the hand's task axes (y for the
             paper's arm, both surface directions for a spatial arm on a horizontal table).
-        placement: ``fixed`` (the target stays at ``target_m``) or ``online`` (the target
+        placement: ``fixed`` (the target stays at ``target_m``), ``online`` (the target
             follows the energy-optimal brace position of ``map`` for the payload the controller
-            believes it carries, see ``[placement]``).
+            believes it carries) or ``seek`` (no map: the target moves towards the least energy
+            the controller predicts with its own model from its measurements); see
+            ``[placement]``.
         map: with ``online``: an optimal-brace map file (Parquet, made by ``bracing optimize
-            --map``), a path relative to the scenario file or the project; or ``online_targets``.
+            --map``), a path relative to the scenario file or the project; or ``online_targets``
+            (``seek`` reads neither).
         online_targets: with ``online`` and no map: [[payload_kg, h, w], ...] (planar) or
             [[payload_kg, x, y, z], ...] brace targets [m] per payload [kg].
     """
@@ -83,33 +88,107 @@ class Brace:
     target_m: Vec | None = None
     fn_desired_N: float = 30.0
     friction_K: float = 0.1
+    controller_friction_K: float | None = None
     kp: float = 150.0
     kd: float = 75.0
     axes: tuple[int, ...] = ()
-    placement: Literal["fixed", "online"] = "fixed"
+    placement: Literal["fixed", "online", "seek"] = "fixed"
     map: str = ""
     online_targets: tuple[tuple[float, ...], ...] = ()
 
     def __post_init__(self) -> None:
         check_axes(self.axes, "axes")
+        K = self.controller_friction_K
+        if K is not None and not (math.isfinite(K) and 0 <= K < 1):
+            raise ScenarioError(f"controller_friction_K: must be in [0, 1) or empty, got {K}")
 
 
 @dataclass(frozen=True)
 class Placement:
-    """How an online brace target moves (``braces.N.placement = "online"``).
+    """How an online or seeking brace target moves (``braces.N.placement = "online"`` or
+    ``"seek"``), and how the seek plans (docs/assumptions.md; the rules in bracing/problem.py,
+    "Seek placement").
 
     Attributes:
-        time_constant_s: tau_b of the target's first-order lag [s], > 0.
+        time_constant_s: tau_b of the target's first-order lag towards its goal [s], > 0.
         speed_mps: largest speed of the target along the surface [m/s], > 0.
+        method: the seek's method: ``predict`` (the controller predicts the energy of a few
+            candidate goals with its own model from its present state and steps towards the
+            least; the only one).
+        replan_s: period of the seek's re-plan instants [s], > 0.
+        settle_s: predicted time before the scored window [s], >= 0.
+        window_periods: the scored window, in whole periods of the hand's circle (>= 1; a whole
+            period cancels the circle's phase).
+        radius_max_m: the largest search radius R (trust region) [m], > 0.
+        radius_min_m: the smallest R [m], in (0, radius_max_m]; a search at R_min whose step
+            keeps R at R_min is convergence.
+        candidates: predictions per search (odd, >= 3).
+        replan_payload_kg: an estimate change [kg] that restarts the search, > 0.
+        refresh_s: a converged seek searches again after this long [s] (0: never).
+        range_m: the goal stays within this distance of ``target_m`` along each search
+            direction [m], > 0.
     """
 
     time_constant_s: float = 1.0
     speed_mps: float = 0.05
+    method: Literal["predict"] = "predict"
+    replan_s: float = 0.5
+    settle_s: float = 10.0
+    window_periods: int = 1
+    radius_max_m: float = 0.2
+    radius_min_m: float = 0.01
+    candidates: int = 5
+    replan_payload_kg: float = 0.05
+    refresh_s: float = 30.0
+    range_m: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("time_constant_s", "speed_mps"):
-            if not getattr(self, name) > 0:
-                raise ScenarioError(f"placement.{name}: must be > 0, got {getattr(self, name)}")
+        for name in ("time_constant_s", "speed_mps", "replan_s", "radius_max_m",
+                     "replan_payload_kg", "range_m"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0):
+                raise ScenarioError(f"placement.{name}: must be > 0, got {val}")
+        for name in ("settle_s", "refresh_s"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val >= 0):
+                raise ScenarioError(f"placement.{name}: must be >= 0 s, got {val}")
+        if not (math.isfinite(self.radius_min_m) and 0 < self.radius_min_m <= self.radius_max_m):
+            raise ScenarioError(f"placement.radius_min_m: must be in (0, radius_max_m = "
+                                f"{self.radius_max_m}] m, got {self.radius_min_m}")
+        if self.window_periods < 1:
+            raise ScenarioError(f"placement.window_periods: must be >= 1 whole period, got "
+                                f"{self.window_periods}")
+        if self.candidates < 3 or self.candidates % 2 == 0:
+            raise ScenarioError(f"placement.candidates: must be odd and >= 3, got "
+                                f"{self.candidates}")
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """The controller's current sensors (beyond the paper: the paper's controller reads exact
+    currents; bracing/sensors.py).
+
+    Attributes:
+        current_noise_A: the rms noise sigma of every current sensor [A], >= 0 (0: none); the
+            controller reads i + sigma n(t) in its estimator, its current loop and the seek's
+            predictions.
+        noise_seed: the seed of the noise (an integer >= 0).
+        noise_dt_s: the knot spacing of the band-limited noise [s], > 0 (flat up to about
+            1 / (2 noise_dt_s)).
+    """
+
+    current_noise_A: float = 0.0
+    noise_seed: int = 0
+    noise_dt_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.current_noise_A) and self.current_noise_A >= 0):
+            raise ScenarioError(f"sensors.current_noise_A: must be >= 0 A, got "
+                                f"{self.current_noise_A}")
+        if self.noise_seed < 0:
+            raise ScenarioError(f"sensors.noise_seed: must be >= 0, got {self.noise_seed}")
+        if not (math.isfinite(self.noise_dt_s) and self.noise_dt_s > 0):
+            raise ScenarioError(f"sensors.noise_dt_s: must be > 0 s, got {self.noise_dt_s}")
 
 
 @dataclass(frozen=True)
@@ -295,7 +374,8 @@ class Scenario:
         ik_seed_q_rad: the configuration [rad] whose nearest solution the inverse kinematics
             of a spatial arm takes; empty: the robot's SRDF ``default``, else q = 0 (clipped
             into the joint limits).
-        braces, hand, target, motor, numerics, estimator, placement: see their classes.
+        braces, hand, target, motor, numerics, estimator, placement, sensors: see their
+            classes.
     """
 
     name: str = "unnamed"
@@ -324,6 +404,7 @@ class Scenario:
     numerics: Numerics = field(default_factory=Numerics)
     estimator: Estimator = field(default_factory=Estimator)
     placement: Placement = field(default_factory=Placement)
+    sensors: Sensors = field(default_factory=Sensors)
 
     def __post_init__(self) -> None:
         if not self.duration_s > 0:

@@ -45,6 +45,10 @@ ClosedLoop::ClosedLoop(const Problem& problem)
   bdot_.assign(p, Vec3::Zero());
   q_ = Vec::Zero(body.nq());
   needs_payload_ = pb.estimator || pb.payload_schedule_kg.cwiseAbs().maxCoeff() > 0.0;
+  own_friction_ = pb.control_friction_K != pb.friction_K;
+  goals = pb.brace_target_m;
+  if (pb.current_noise_A > 0.0)
+    noise_ = std::make_unique<SensorNoise>(pb.noise_seed, n, pb.noise_dt_s);
   if (pb.braced) {
     for (int k = 0; k < p; ++k) contact.push_back(k);
     control = contact;
@@ -73,6 +77,15 @@ void ClosedLoop::q_into(const Eigen::Ref<const Vec>& theta, Vec& q) const {
       q[j] = theta[k];
     }
   }
+}
+
+void ClosedLoop::measured_current(double t, const Eigen::Ref<const Vec>& i, Vec& out) {
+  if (!noise_) {
+    out = i;
+    return;
+  }
+  noise_->at(t, noise_v_);
+  out = i + pb.current_noise_A * noise_v_;
 }
 
 Vec ClosedLoop::initial_state() const {
@@ -130,7 +143,7 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
     const int slot = pb.online_slot[k];
     if (slot >= 0) {
       b_[k] = y.segment<3>(i_b + 3 * slot);
-      bdot_[k] = placement_rate(pb, k, b_[k], m_hat);
+      bdot_[k] = pb.seek[k] ? goal_rate(pb, b_[k], goals[k]) : placement_rate(pb, k, b_[k], m_hat);
     } else {
       b_[k] = pb.brace_target_m[k];
       bdot_[k].setZero();
@@ -140,7 +153,8 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   // the plant's force relation (contact set)
   const bool in_contact = !contact.empty();
   if (in_contact)
-    force_relation(pb, kin_, contact, plant_.Minv, &plant_, plant_.stamp, plant_.bias, rel_plant_);
+    force_relation(pb, kin_, contact, pb.friction_K, plant_.Minv, &plant_, plant_.stamp,
+                   plant_.bias, rel_plant_);
 
   // the controller (control set, its own payload)
   Vec3 rd, drd;
@@ -148,8 +162,9 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   Vec& tau = tau_;
   if (!free_law) {
     const ForceRelation* rel = &rel_plant_;
-    if (own_ctrl || control != contact) {
-      force_relation(pb, kin_, control, ctrl.Minv, &ctrl, ctrl.stamp, ctrl.bias, rel_ctrl_);
+    if (own_ctrl || own_friction_ || control != contact) {
+      force_relation(pb, kin_, control, pb.control_friction_K, ctrl.Minv, &ctrl, ctrl.stamp,
+                     ctrl.bias, rel_ctrl_);
       rel = &rel_ctrl_;
     }
     Vec& p_vec = scratch_;
@@ -161,8 +176,9 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
     if (pb.free_gravity_compensation) tau += gravity_torque(bt_, g_w, m_hat);
   }
   saturate_torque(pb, tau);
+  measured_current(t, cur, cur_meas_);                       // what the controller reads
   Vec& v = v_;
-  voltage_law(pb, tau, dtheta, cur, v, dv_di_);                                // Eq. 25
+  voltage_law(pb, tau, dtheta, cur_meas_, v, dv_di_);                          // Eq. 25
 
   // the plant (Eq. 1, 20, 21)
   motor_torque(pb, cur, tau_m_);                                               // Eq. 20
@@ -186,8 +202,9 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
     if (in_contact) tau_c_.noalias() = rel_plant_.WT * fn_;
     Vec dp_hat;
     double dm_hat = 0.0;
-    observer_rates(pb, bt_, g_w, dtheta, tau_m_, tau_c_, y.segment(i_phat, n), y[i_mhat], dp_hat,
-                   dm_hat);
+    const Vec tau_meas = noise_ ? Vec(pb.Km.cwiseProduct(cur_meas_)) : tau_m_;
+    observer_rates(pb, bt_, g_w, dtheta, tau_meas, tau_c_, y.segment(i_phat, n), y[i_mhat],
+                   dp_hat, dm_hat);
     f.segment(i_phat, n) = dp_hat;
     f[i_mhat] = dm_hat;
   }

@@ -1,14 +1,16 @@
 // The closed loop as one right-hand side dy/dt = f(t, y) (bracing/problem.py; the Python twin is
 // bracing/closed_loop.py): the plant of Eq. 1 and 20-22 with the contact set, the controller of
-// Eq. 23-25 / 31 with the control set and its own payload (m(t) or the estimate), the estimator
-// and placement states, and the energy quadratures of Eq. 29-30 and the power balance.
+// Eq. 23-25 / 31 with the control set, its own payload (m(t) or the estimate) and the friction it
+// believes, the estimator and placement states, the current sensors' noise, and the energy
+// quadratures of Eq. 29-30 and the power balance.
 //
 // State y = [theta (n), theta_dot (n), i (n), p_hat (n) and m_hat (estimator only),
-//            b_k (3 per online brace), then the quadratures: E_in (n), R i^2, D theta_dot^2,
+//            b_k (3 per online or seeking brace), then the quadratures: E_in (n), R i^2, D theta_dot^2,
 //            friction loss, normal-force work]. The first ``nd`` entries are the dynamic states
 // (they carry the Jacobian); the ``n + 4`` quadratures feed nothing back.
 #pragma once
 
+#include <memory>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -19,6 +21,7 @@
 #include "motor.hpp"
 #include "problem.hpp"
 #include "rigid_body.hpp"
+#include "sensors.hpp"
 
 namespace bracing {
 
@@ -58,7 +61,12 @@ class ClosedLoop {
   //! the payload schedule interval of the current segment (Problem::payload_in)
   int interval = 0;
 
+  //! the seeking braces' goals g_k [m] (p,); the run sets them at the re-plan instants
+  std::vector<Vec3> goals;
+
   Vec initial_state() const;
+  //! The currents the controller reads at t [s]: i + sigma n(t) [A] (i without noise).
+  void measured_current(double t, const Eigen::Ref<const Vec>& i, Vec& out);
   Vec q_of(const Vec& theta) const;
   void q_into(const Eigen::Ref<const Vec>& theta, Vec& q) const;
 
@@ -94,6 +102,9 @@ class ClosedLoop {
   Vec3 hand_r_ = Vec3::Zero();
   std::vector<Vec3> brace_r_;
   bool needs_payload_ = true;  //!< a payload mass or an estimate (else J_P, a_P0 are not needed)
+  bool own_friction_ = false;  //!< the controller's friction differs from the plant's
+  std::unique_ptr<SensorNoise> noise_;
+  Vec noise_v_, cur_meas_;
 };
 
 }  // namespace bracing

@@ -44,8 +44,8 @@ void constraint_terms(const Problem& pb, const BodyTerms& body, const Vec& dthet
 }
 
 void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::vector<int>& set,
-                    const Mat& Minv, const void* factor, long stamp, const Vec& bias,
-                    ForceRelation& out) {
+                    const Vec& K, const Mat& Minv, const void* factor, long stamp,
+                    const Vec& bias, ForceRelation& out) {
   const int s = static_cast<int>(set.size()), n = pb.n;
   if (out.factor != factor || out.stamp != stamp || out.set != set) {
     // the configuration part: Cq, B^T = M^-1 Cq^T (Eq. 16), M_c = Cq M^-1 Cq^T (Eq. 15), B B^T
@@ -75,7 +75,7 @@ void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::ve
   for (int j = 0; j < s; ++j) {
     const int k = set[j];
     Jt_T.col(j) = kin.Jt_T.col(k);
-    out.WT.col(j) = out.Cq.row(j).transpose() * pb.P[k] - kin.Jt_T.col(k) * pb.friction_K[k];
+    out.WT.col(j) = out.Cq.row(j).transpose() * pb.P[k] - kin.Jt_T.col(k) * K[k];
     drift_total[j] = kin.drift[k] + 2.0 * pb.baumgarte_alpha * kin.Cdot[k] +
                      pb.baumgarte_beta * pb.baumgarte_beta * kin.C[k];  // Baumgarte
   }
@@ -85,7 +85,7 @@ void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::ve
   out.A.resize(s, s);
   for (int i = 0; i < s; ++i)
     for (int j = 0; j < s; ++j)
-      out.A(i, j) = out.Mc(i, j) * pb.P[set[j]] - BJt(i, j) * pb.friction_K[set[j]];  // Eq. 19
+      out.A(i, j) = out.Mc(i, j) * pb.P[set[j]] - BJt(i, j) * K[set[j]];  // Eq. 19
   if (s > 1) out.A_lu.compute(out.A);
   out.a.noalias() = out.BT.transpose() * bias;
   out.a -= drift_total;                                                 // Eq. 17

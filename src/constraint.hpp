@@ -56,11 +56,12 @@ struct ForceRelation {
   Vec drift_total;
 };
 
-//! ``Minv``: M^-1; ``factor`` and ``stamp`` identify it (PayloadArm's address and stamp), so
-//! that the configuration part is computed only when M or the set changed.
+//! ``K``: the friction coefficients (p,) (the plant's friction_K, or the controller's
+//! control_friction_K); ``Minv``: M^-1; ``factor`` and ``stamp`` identify it (PayloadArm's
+//! address and stamp), so that the configuration part is computed only when M or the set changed.
 void force_relation(const Problem& pb, const ConstraintTerms& kin, const std::vector<int>& set,
-                    const Mat& Minv, const void* factor, long stamp, const Vec& bias,
-                    ForceRelation& out);
+                    const Vec& K, const Mat& Minv, const void* factor, long stamp,
+                    const Vec& bias, ForceRelation& out);
 
 //! f_n [N] = A^-1 (a - B tau) (Eq. 1).
 void brace_force(const ForceRelation& rel, const Vec& tau, Vec& fn);

@@ -29,13 +29,18 @@ namespace bracing {
 namespace {
 
 // ------------------------------------------------------------------- the field table
-//! A size of a shape rule: 3, or one of the sizes of the module docstring of bracing/problem.py
-//! (n joints, p brace points, k payload schedule times, m placement payloads, N output times).
-enum class Dim { k3, n, p, k, m, N, none };
+//! A size of a shape rule: 3 or 2, or one of the sizes of the module docstring of
+//! bracing/problem.py (n joints, p brace points, k payload schedule times, m placement payloads,
+//! N output times).
+enum class Dim { k3, k2, n, p, k, m, N, none };
+
+//! The fixed size of a rule (3, 2), or -1.
+long fixed_size(Dim d) { return d == Dim::k3 ? 3 : d == Dim::k2 ? 2 : -1; }
 
 const char* dim_name(Dim d) {
   switch (d) {
     case Dim::k3: return "3";
+    case Dim::k2: return "2";
     case Dim::n: return "n";
     case Dim::p: return "p";
     case Dim::k: return "k";
@@ -84,6 +89,7 @@ const std::vector<Field>& fields() {
       {"normals", {D::p, D::k3}, &Problem::normals},
       {"offsets", {D::p}, &Problem::offsets},
       {"friction_K", {D::p}, &Problem::friction_K},
+      {"control_friction_K", {D::p}, &Problem::control_friction_K},
       {"slip_width_mps", {}, &Problem::slip_width_mps},
       {"baumgarte_alpha", {}, &Problem::baumgarte_alpha},
       {"baumgarte_beta", {}, &Problem::baumgarte_beta},
@@ -112,11 +118,25 @@ const std::vector<Field>& fields() {
       {"estimate_time_constant_s", {}, &Problem::estimate_time_constant_s},
       {"estimate_initial_kg", {}, &Problem::estimate_initial_kg},
       {"estimate_max_kg", {}, &Problem::estimate_max_kg},
+      {"current_noise_A", {}, &Problem::current_noise_A},
+      {"noise_seed", {}, &Problem::noise_seed},
+      {"noise_dt_s", {}, &Problem::noise_dt_s},
       {"online", {D::p}, &Problem::online},
       {"placement_payload_kg", {D::m}, &Problem::placement_payload_kg},
       {"placement_target_m", {D::p, D::m, D::k3}, &Problem::placement_target_m},
       {"placement_time_constant_s", {}, &Problem::placement_time_constant_s},
       {"placement_speed_mps", {}, &Problem::placement_speed_mps},
+      {"seek", {D::p}, &Problem::seek},
+      {"seek_directions", {D::p, D::k2, D::k3}, &Problem::seek_directions},
+      {"seek_replan_s", {}, &Problem::seek_replan_s},
+      {"seek_settle_s", {}, &Problem::seek_settle_s},
+      {"seek_window_s", {}, &Problem::seek_window_s},
+      {"seek_radius_max_m", {}, &Problem::seek_radius_max_m},
+      {"seek_radius_min_m", {}, &Problem::seek_radius_min_m},
+      {"seek_candidates", {}, &Problem::seek_candidates},
+      {"seek_replan_payload_kg", {}, &Problem::seek_replan_payload_kg},
+      {"seek_refresh_s", {}, &Problem::seek_refresh_s},
+      {"seek_range_m", {}, &Problem::seek_range_m},
       {"rtol", {}, &Problem::rtol},
       {"atol", {}, &Problem::atol},
       {"max_step_s", {}, &Problem::max_step_s},
@@ -162,21 +182,21 @@ Array<T> array(nb::handle value, const Field& field, Sizes& sizes) {
   const std::vector<Dim>& rule = field.shape;
   bool ok = out.ndim() == rule.size();
   for (std::size_t k = 0; ok && k < rule.size(); ++k) {
-    const long want = rule[k] == Dim::k3 ? 3 : sizes.of(rule[k]);
+    const long want = fixed_size(rule[k]) > 0 ? fixed_size(rule[k]) : sizes.of(rule[k]);
     ok = want < 0 || static_cast<long>(out.shape(k)) == want;
   }
   if (!ok) {
     std::vector<std::string> got, expected;
     for (std::size_t k = 0; k < out.ndim(); ++k) got.push_back(std::to_string(out.shape(k)));
     for (const Dim d : rule) {
-      const long want = d == Dim::k3 ? 3 : sizes.of(d);
+      const long want = fixed_size(d) > 0 ? fixed_size(d) : sizes.of(d);
       expected.push_back(want < 0 ? dim_name(d) : std::to_string(want));
     }
     fail(std::string("problem.") + field.name + ": shape " + shape_text(got) + ", expected " +
          shape_text(expected));
   }
   for (std::size_t k = 0; k < rule.size(); ++k)
-    if (rule[k] != Dim::k3 && sizes.of(rule[k]) < 0)
+    if (fixed_size(rule[k]) < 0 && sizes.of(rule[k]) < 0)
       sizes.of(rule[k]) = static_cast<long>(out.shape(k));
   return out;
 }
@@ -360,6 +380,21 @@ nb::dict run(const nb::dict& problem, nb::object progress, const nb::dict& optio
     events.append(ev);
   }
   out["events"] = events;
+  nb::list plans;
+  for (const SeekPlan& pl : res->plans) {
+    nb::dict d;
+    d["t_s"] = pl.t_s;
+    d["brace"] = pl.brace;
+    d["direction"] = pl.direction;
+    d["payload_kg"] = pl.payload_kg;
+    d["offsets_m"] = pl.offsets_m;
+    d["costs_J"] = pl.costs_J;
+    d["step_m"] = pl.step_m;
+    d["goal_m"] = std::vector<double>{pl.goal_m[0], pl.goal_m[1], pl.goal_m[2]};
+    d["radius_m"] = pl.radius_m;
+    plans.append(d);
+  }
+  out["plans"] = plans;
   out["stop_reason"] = res->stop_reason.empty() ? nb::none() : nb::cast(res->stop_reason);
   out["stop_message"] = res->stop_message;
   out["steps"] = res->counters.steps;

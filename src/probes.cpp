@@ -16,7 +16,9 @@
 #include "closed_loop.hpp"
 #include "closed_loop_ode.hpp"
 #include "integrate.hpp"
+#include "placement.hpp"
 #include "rigid_body.hpp"
+#include "sensors.hpp"
 
 namespace bracing {
 namespace {
@@ -215,6 +217,27 @@ nb::dict ode_test(nb::ndarray<const double, nb::c_contig> A,
   return out;
 }
 
+//! The sensor noise n_c(t) (src/sensors.hpp) of channels 0..count-1 at the times ``t`` (T, count).
+nb::object sensor_noise(int seed, int count, double dt_s, nb::ndarray<const double, nb::c_contig> t) {
+  if (count < 1 || !(dt_s > 0.0)) fail("sensor_noise: need count >= 1 and dt_s > 0");
+  SensorNoise noise(seed, count, dt_s);
+  const std::size_t T = t.shape(0);
+  Mat out(T, count);
+  Vec row;
+  for (std::size_t k = 0; k < T; ++k) {
+    noise.at(t.data()[k], row);
+    out.row(static_cast<Eigen::Index>(k)) = row.transpose();
+  }
+  return numpy(out);
+}
+
+//! The seek's search step (src/placement.hpp parabola_step).
+double seek_step(const std::vector<double>& offsets, const std::vector<double>& costs) {
+  if (offsets.size() != costs.size() || offsets.empty())
+    fail("seek_step: need as many costs as offsets (at least one)");
+  return parabola_step(offsets, costs);
+}
+
 }  // namespace
 
 void add_probes(nb::module_& m) {
@@ -230,6 +253,10 @@ void add_probes(nb::module_& m) {
   m.def("ode_test", &ode_test, "A"_a, "u"_a, "w"_a, "y0"_a, "t_out"_a, "method"_a, "jac"_a,
         "jac_scale"_a, "rtol"_a, "atol"_a, "max_step"_a, "jacobian_age"_a,
         "control_quadratures"_a, "The integrator alone on y' = A y + u cos(w t), q' = |y|^2.");
+  m.def("sensor_noise", &sensor_noise, "seed"_a, "count"_a, "dt_s"_a, "t"_a,
+        "The seeded sensor noise n_c(t), (len(t), count).");
+  m.def("seek_step", &seek_step, "offsets"_a, "costs"_a,
+        "The seek's search step from candidate offsets [m] and costs [J].");
 }
 
 }  // namespace bracing

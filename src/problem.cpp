@@ -39,6 +39,7 @@ void Problem::finish() {
   current_loop = (Ki.array() > 0.0).any();
   require_finite(offsets, "offsets");
   require_finite(friction_K, "friction_K");
+  require_finite(control_friction_K, "control_friction_K");
   require_finite(fn_desired_N, "fn_desired_N");
   require_finite(theta0, "theta0");
   const Vec &ts = payload_schedule_t_s, &ms = payload_schedule_kg;
@@ -59,7 +60,8 @@ void Problem::finish() {
     fail("problem.baumgarte_alpha, baumgarte_beta: must be finite and >= 0 1/s");
   if (!(painleve_ratio > 0.0 && painleve_ratio < 1.0))
     fail("problem.painleve_ratio: must be in (0, 1)");
-  if (t_out.size() < 1 || t_out[0] != 0.0) fail("problem.t_out: must start at 0 s");
+  if (t_out.size() < 1 || !(t_out[0] >= 0.0) || !std::isfinite(t_out[0]))
+    fail("problem.t_out: must start at a finite time >= 0 s (0 for a run)");
   for (Eigen::Index k = 1; k < t_out.size(); ++k)
     if (!(t_out[k] > t_out[k - 1]) || !std::isfinite(t_out[k]))
       fail("problem.t_out: times must increase");
@@ -83,7 +85,26 @@ void Problem::finish() {
     }
     P[k] = 1.0 / len;
     unit_normals[k] = normals[k] * P[k];
-    if (online[k]) online_slot[k] = n_online++;
+    if (online[k] || seek[k]) online_slot[k] = n_online++;
+    if (seek[k]) any_seek = true;
+  }
+  if (!(current_noise_A >= 0.0) || !std::isfinite(current_noise_A))
+    fail("problem.current_noise_A: must be finite and >= 0 A");
+  if (current_noise_A > 0.0 && (!(noise_dt_s > 0.0) || !std::isfinite(noise_dt_s)))
+    fail("problem.noise_dt_s: must be finite and > 0 s");
+  if (any_seek) {
+    if (!(seek_replan_s > 0.0) || !std::isfinite(seek_replan_s))
+      fail("problem.seek_replan_s: must be finite and > 0 s");
+    if (!(seek_settle_s >= 0.0) || !(seek_window_s > 0.0) || !std::isfinite(seek_settle_s) ||
+        !std::isfinite(seek_window_s))
+      fail("problem.seek_settle_s, seek_window_s: must be finite, >= 0 s and > 0 s");
+    if (!(seek_radius_min_m > 0.0) || !(seek_radius_max_m >= seek_radius_min_m) ||
+        !std::isfinite(seek_radius_max_m))
+      fail("problem.seek_radius_min_m, seek_radius_max_m: need 0 < R_min <= R_max (finite)");
+    if (seek_candidates < 3 || seek_candidates % 2 == 0)
+      fail("problem.seek_candidates: must be odd and >= 3");
+    if (!(seek_replan_payload_kg > 0.0) || !(seek_refresh_s >= 0.0) || !(seek_range_m > 0.0))
+      fail("problem.seek_replan_payload_kg, seek_refresh_s, seek_range_m: must be > 0, >= 0, > 0");
   }
   if (n_online > 0) {
     if (placement_payload_kg.size() < 1)
@@ -117,13 +138,28 @@ double Problem::payload_in(int k, double t) const {
   return ms[k - 1] + (ms[k] - ms[k - 1]) * (t - t0) / (t1 - t0);
 }
 
-std::vector<double> Problem::breakpoints() const {
-  const double T = t_out[t_out.size() - 1];
+std::vector<double> Problem::replan_times() const {
   std::vector<double> out;
-  for (Eigen::Index k = 0; k < payload_schedule_t_s.size(); ++k) {
-    const double tb = payload_schedule_t_s[k];
-    if (tb > 0.0 && tb < T && (out.empty() || out.back() != tb)) out.push_back(tb);
+  if (!any_seek) return out;
+  const double t0 = t_out[0], T = t_out[t_out.size() - 1], dt = seek_replan_s;
+  // r dt for r = floor(t0 / dt) + 1 ... ceil(T / dt) - 1, inside (t0, T) (problem.py)
+  const long first = static_cast<long>(std::floor(t0 / dt)) + 1;
+  const long last = static_cast<long>(std::ceil(T / dt)) - 1;
+  for (long r = first; r <= last; ++r) {
+    const double t = static_cast<double>(r) * dt;
+    if (t > t0 && t < T) out.push_back(t);
   }
+  return out;
+}
+
+std::vector<double> Problem::breakpoints() const {
+  const double t0 = t_out[0], T = t_out[t_out.size() - 1];
+  std::vector<double> all = replan_times();
+  for (Eigen::Index k = 0; k < payload_schedule_t_s.size(); ++k) all.push_back(payload_schedule_t_s[k]);
+  std::sort(all.begin(), all.end());
+  std::vector<double> out;
+  for (const double tb : all)
+    if (tb > t0 && tb < T && (out.empty() || out.back() != tb)) out.push_back(tb);
   return out;
 }
 

@@ -37,6 +37,7 @@ struct Problem {
   std::vector<Vec3> normals;           //!< (p,) n_k [-], any length
   Vec offsets;                         //!< (p,) d_k [m]
   Vec friction_K;                      //!< (p,) K_k [-] (Eq. 13)
+  Vec control_friction_K;              //!< (p,) the K_k the controller believes (its Eq. 19) [-]
   double slip_width_mps = 0.005;       //!< w [m/s] of Eq. 6
   double baumgarte_alpha = 0.0;        //!< [1/s]
   double baumgarte_beta = 0.0;         //!< [1/s]
@@ -61,14 +62,29 @@ struct Problem {
   double estimate_time_constant_s = 0.2;  //!< tau_m [s]
   double estimate_initial_kg = 0.0;    //!< m_hat(0) [kg]
   double estimate_max_kg = 10.0;       //!< m_max [kg]
+  double current_noise_A = 0.0;        //!< sigma of the current sensors [A] (0: none)
+  int noise_seed = 0;                  //!< seed of the sensor noise (src/sensors.hpp)
+  double noise_dt_s = 0.01;            //!< knot spacing of the sensor noise [s]
   std::vector<char> online;            //!< (p,) brace targets that follow the map
   Vec placement_payload_kg;            //!< (m,) increasing payload grid of the map [kg]
   std::vector<std::vector<Vec3>> placement_target_m;  //!< (p, m) brace target per payload [m]
   double placement_time_constant_s = 1.0;  //!< tau_b [s]
   double placement_speed_mps = 0.05;   //!< v_max [m/s]
+  std::vector<char> seek;              //!< (p,) brace targets the seek planner moves
+  std::vector<std::vector<Vec3>> seek_directions;  //!< (p, 2) unit search directions [-] (0: unused)
+  double seek_replan_s = 0.5;          //!< re-plan period [s]
+  double seek_settle_s = 10.0;         //!< a prediction's settle before its scored window [s]
+  double seek_window_s = 10.0;         //!< the scored window [s]
+  double seek_radius_max_m = 0.2;      //!< R_max [m]
+  double seek_radius_min_m = 0.01;     //!< R_min [m]
+  int seek_candidates = 5;             //!< predictions per plan (odd, >= 3)
+  double seek_replan_payload_kg = 0.05;  //!< the estimate change that restarts a search [kg]
+  double seek_refresh_s = 30.0;        //!< a converged seek plans again after this long (0: never) [s]
+  double seek_range_m = 0.5;           //!< largest |d . (g_k - brace_target_m[k])| [m]
   double rtol = 1e-6, atol = 1e-8;     //!< integration tolerances
   double max_step_s = 0.02;            //!< largest step [s]
-  Vec t_out;                           //!< (N,) output times [s], t_out[0] = 0
+  Vec t_out;                           //!< (N,) output times [s] (t_out[0] = 0 for a run, the
+                                       //!< re-plan time for a seek prediction)
   Vec theta0;                          //!< (n,) initial joint angles [rad]
 
   // derived by finish()
@@ -76,8 +92,10 @@ struct Problem {
   bool current_loop = false;           //!< any K_i > 0
   std::vector<Vec3> unit_normals;      //!< (p,) u_k = n_k P_k
   Vec P;                               //!< (p,) 1/|n_k|
-  std::vector<int> online_slot;        //!< (p,) index among the online braces, -1 when fixed
-  int n_online = 0;                    //!< online braces
+  std::vector<int> online_slot;        //!< (p,) index among the braces whose target is a state
+                                       //!< (online or seek), -1 when fixed
+  int n_online = 0;                    //!< braces whose target is a state
+  bool any_seek = false;               //!< some brace seeks
 
   //! Checks what the shapes cannot (ranges, monotone times) and fills the derived fields.
   //! Throws std::invalid_argument with a one-line message naming the field.
@@ -91,7 +109,9 @@ struct Problem {
   double payload_in(int interval, double t) const;
   //! m(t) [kg] of problem.py's payload_at.
   double payload_at(double t) const { return payload_in(schedule_interval(t), t); }
-  //! Times in (0, T) where m(t) has a kink or a step.
+  //! The seek's re-plan instants r seek_replan_s in (t_out[0], T) (none without a seek brace).
+  std::vector<double> replan_times() const;
+  //! Times in (t_out[0], T) where m(t) has a kink or a step, and the re-plan instants, sorted.
   std::vector<double> breakpoints() const;
 };
 

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdio>
 #include <limits>
+#include <memory>
 
 namespace bracing {
 
@@ -133,6 +134,72 @@ Vec advance(ClosedLoopOde& ode, const IntegratorSettings& settings, Counters& cn
   return integ.y();
 }
 
+// ---------------------------------------------------------------------------- seek
+namespace {
+
+//! The seek of one run (problem.py, "Seek placement"; the Python twin is
+//! bracing.engines.python.Seek): at each re-plan instant the planner's search, its candidates
+//! predicted by this engine from the run's state, the new goal handed to the closed loop.
+class Seek {
+ public:
+  Seek(const Problem& pb, const IntegratorSettings& settings)
+      : pb_(pb), settings_(settings), planner_(pb), times_(pb.replan_times()) {}
+  std::vector<SeekPlan> plans;
+
+  //! The re-plan instant t [s] (a segment's end) with the run's state y there.
+  void at(double t, const Vec& y, ClosedLoop& loop) {
+    if (!std::binary_search(times_.begin(), times_.end(), t)) return;
+    const double m = pb_.estimator ? y[loop.i_mhat] : pb_.payload_in(loop.interval, t);
+    const bool full = static_cast<int>(loop.contact.size()) == pb_.p;
+    if (!planner_.due(t, m, full)) return;
+    int k = 0;
+    std::vector<double> offsets, costs;
+    std::vector<Vec3> candidates;
+    planner_.candidates(k, offsets, candidates);
+    for (const Vec3& c : candidates) {
+      std::vector<Vec3> goals = planner_.goals;
+      goals[k] = c;
+      costs.push_back(predict(t, y, m, goals, loop));
+    }
+    plans.push_back(planner_.accept(t, m, offsets, costs));
+    loop.goals[k] = planner_.goals[k];
+  }
+
+ private:
+  //! The energy [J] of the scored window of one prediction (+inf when it stops).
+  double predict(double t, const Vec& y, double m, const std::vector<Vec3>& goals,
+                 ClosedLoop& loop) const {
+    const double inf = std::numeric_limits<double>::infinity();
+    const Problem pp = prediction_problem(pb_, t, m, goals);
+    const int n = pb_.n;
+    // the prediction's state: theta, theta_dot, the currents the controller reads, the targets
+    const int nd = 3 * n + 3 * pp.n_online;
+    Vec y0 = Vec::Zero(nd + n + 4);
+    y0.head(2 * n) = y.head(2 * n);
+    Vec cur;
+    loop.measured_current(t, y.segment(2 * n, n), cur);
+    y0.segment(2 * n, n) = cur;
+    for (int k = 0; k < pb_.p; ++k)
+      if (pp.online_slot[k] >= 0)
+        y0.segment<3>(3 * n + 3 * pp.online_slot[k]) = y.segment<3>(loop.i_b + 3 * pb_.online_slot[k]);
+    IntegratorSettings s = settings_;
+    s.max_steps = settings_for(pp).max_steps;
+    const RunResult res = simulate(pp, s, {}, &y0);
+    if (!res.stop_reason.empty() || res.rec.reached < 2) return inf;
+    double cost = 0.0;
+    for (int j = 0; j < n; ++j) cost += res.rec.energy_in[2 * n + j];
+    for (int j = 0; j < n; ++j) cost -= res.rec.energy_in[n + j];
+    return std::isfinite(cost) ? cost : inf;
+  }
+
+  const Problem& pb_;
+  IntegratorSettings settings_;
+  SeekPlanner planner_;
+  std::vector<double> times_;
+};
+
+}  // namespace
+
 // ---------------------------------------------------------------------------- run
 IntegratorSettings settings_for(const Problem& pb) {
   IntegratorSettings s;
@@ -145,7 +212,7 @@ IntegratorSettings settings_for(const Problem& pb) {
 }
 
 RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
-                   const std::function<void(double)>& progress) {
+                   const std::function<void(double)>& progress, const Vec* start) {
   RunResult res(pb);
   ClosedLoop loop(pb);
   ClosedLoopOde ode(loop);
@@ -153,17 +220,19 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
   const Vec& t_out = pb.t_out;
   const double T = t_out[t_out.size() - 1];
   const double eps = 1e-12 * std::max(1.0, std::abs(T));
-  std::vector<double> bounds{0.0};
+  std::vector<double> bounds{t_out[0]};
   for (const double b : pb.breakpoints()) bounds.push_back(b);
   bounds.push_back(T);
-  Vec y = loop.initial_state();
-  double last_progress = 0.0;
+  Vec y = start != nullptr ? *start : loop.initial_state();
+  std::unique_ptr<Seek> seek;
+  if (pb.any_seek) seek = std::make_unique<Seek>(pb, settings);
+  double last_progress = t_out[0];
   try {
     loop.interval = pb.schedule_interval(0.5 * (bounds[0] + bounds[1]));
     {
       Vec f;
       Aux aux;
-      loop.eval(0.0, y, f, &aux, true);
+      loop.eval(t_out[0], y, f, &aux, true);
       rec.record(0, y, aux, loop);
     }
     ContactEvents events(ode, settings, res.counters, rec, t_out, y);
@@ -193,12 +262,15 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
         }
         y = integ.y();
         h = integ.next_step();
+        if (seek) seek->at(b, y, loop);
       }
     } catch (...) {
       res.events = events.events;
+      if (seek) res.plans = seek->plans;
       throw;
     }
     res.events = events.events;
+    if (seek) res.plans = seek->plans;
   } catch (const Stop& stop) {
     res.stop_reason = stop.reason;
     res.stop_message = stop.what();

@@ -9,6 +9,7 @@
 
 #include "closed_loop_ode.hpp"
 #include "events.hpp"
+#include "placement.hpp"
 
 namespace bracing {
 
@@ -35,6 +36,7 @@ struct RunResult {
   explicit RunResult(const Problem& pb) : rec(pb, pb.braced) {}
   Recorder rec;
   std::vector<ContactEvent> events;
+  std::vector<SeekPlan> plans;  //!< the seek's plans (problem.py, "Seek placement")
   std::string stop_reason;   //!< empty: the run reached T
   std::string stop_message;
   Counters counters;
@@ -44,8 +46,9 @@ struct RunResult {
 //! The integrator settings of a problem (its rtol, atol, max_step_s and the work bound).
 IntegratorSettings settings_for(const Problem& pb);
 
-//! Runs the problem; ``progress(t)`` (may be empty) is called a few times per simulated second.
+//! Runs the problem; ``progress(t)`` (may be empty) is called a few times per simulated second;
+//! ``start``: the state at t_out[0] (a seek prediction), else the problem's initial state.
 RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
-                   const std::function<void(double)>& progress);
+                   const std::function<void(double)>& progress, const Vec* start = nullptr);
 
 }  // namespace bracing

@@ -25,8 +25,22 @@ def _probes() -> Any:
 def state_size(problem: Problem) -> tuple[int, int]:
     """(dynamic states nd, all states ny) of the native state vector (see src/closed_loop.hpp)."""
     n = problem.n
-    nd = 3 * n + (n + 1 if problem.estimator else 0) + 3 * int(np.count_nonzero(problem.online))
+    targets = int(np.count_nonzero(np.logical_or(problem.online, problem.seek)))
+    nd = 3 * n + (n + 1 if problem.estimator else 0) + 3 * targets
     return nd, nd + n + 4
+
+
+def sensor_noise(seed: int, count: int, dt_s: float, t: np.ndarray) -> np.ndarray:
+    """The native core's sensor noise n_c(t) (src/sensors.cpp) at the times t [s]: (len(t),
+    count)."""
+    return np.asarray(_call(_probes().sensor_noise, int(seed), int(count), float(dt_s),
+                            np.ascontiguousarray(t, dtype=float)))
+
+
+def seek_step(offsets: Sequence[float], costs: Sequence[float]) -> float:
+    """The native core's search step (src/placement.cpp parabola_step) [m]."""
+    return float(_call(_probes().seek_step, [float(o) for o in offsets],
+                       [float(c) for c in costs]))
 
 
 def rhs(problem: Problem, t: float, y: np.ndarray, contact: Sequence[int],

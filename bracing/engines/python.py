@@ -29,10 +29,11 @@ from bracing.closed_loop import ClosedLoop, Layout
 from bracing.dynamics import PainleveStop
 from bracing.events import ContactEvents, LiftOffStop
 from bracing.integrate import IntegratorStats, StepCollapse
+from bracing.placement import SeekPlanner, prediction_problem
 from bracing.problem import Problem, Samples
 from bracing.rigid_body import positions
 
-__all__ = ["ClosedLoop", "Layout", "Recorder", "run"]
+__all__ = ["ClosedLoop", "Layout", "Recorder", "Seek", "run"]
 
 Points = tuple[int, ...]
 
@@ -115,17 +116,66 @@ class Recorder:
 
 
 
+class Seek:
+    """The seek of one run (the section "Seek placement" of :mod:`bracing.problem`): at each
+    re-plan instant the planner's search, its candidates predicted by this engine from the
+    run's state, the new goal handed to the closed loop (the twin of the C++ ``Seek``)."""
+
+    def __init__(self, loop: ClosedLoop, events: ContactEvents) -> None:
+        self.loop, self.events = loop, events
+        self.planner = SeekPlanner(loop.problem)
+        self.times = set(loop.problem.replan_times().tolist())
+        self.plans: list[dict[str, Any]] = []
+
+    def at(self, t: float, y: np.ndarray) -> None:
+        """The re-plan instant t [s] (a segment's end) with the run's state y there."""
+        loop, pr = self.loop, self.loop.problem
+        if t not in self.times:
+            return
+        m = float(y[loop.layout.m_hat]) if pr.estimator else loop.payload(t)
+        full = len(self.events.contact) == pr.p
+        if not self.planner.due(t, m, full):
+            return
+        k, offsets, candidates = self.planner.candidates()
+        costs = []
+        for c in candidates:
+            goals = self.planner.goals_m.copy()
+            goals[k] = c
+            costs.append(self.predict(t, y, m, goals))
+        self.plans.append(self.planner.accept(t, m, offsets, np.array(costs)))
+        loop.goals[k] = self.planner.goals_m[k].copy()
+
+    def predict(self, t: float, y: np.ndarray, m: float, goals: np.ndarray) -> float:
+        """The energy [J] of the scored window of one prediction (+inf when it stops)."""
+        loop = self.loop
+        pp = prediction_problem(loop.problem, t, m, goals)
+        lay, play = loop.layout, Layout(pp)
+        y0 = np.zeros(play.size)
+        y0[play.theta], y0[play.dtheta] = y[lay.theta], y[lay.dtheta]
+        y0[play.i] = loop.measured_current(t, y[lay.i])          # what the controller reads
+        for k in play.online:
+            y0[play.b[k]] = y[lay.b[k]]
+        s = run(pp, fused=loop.fused, start=y0)
+        if s.stop_reason is not None or len(s.t) < 3:
+            return float("inf")
+        E = s.energy_in.sum(axis=1)
+        cost = float(E[2] - E[1])
+        return cost if np.isfinite(cost) else float("inf")
+
+
 def run(problem: Problem, progress: Callable[[float], None] | None = None, *,
-        fused: bool = True) -> Samples:
+        fused: bool = True, start: np.ndarray | None = None) -> Samples:
     """Solve ``problem`` (see :mod:`bracing.problem`) and return its samples (``fused``: the
     fast copy for sets of at most one point, see the module docstring; False: the classes
-    only)."""
+    only; ``start``: the state at t_out[0] (a seek prediction), else the problem's initial
+    state)."""
     loop = ClosedLoop(problem, fused)
     rec = Recorder(loop, progress)
     t_out = problem.t_out
-    y = loop.initial_state()
+    y = loop.initial_state() if start is None else np.array(start, dtype=float)
     stats = IntegratorStats()
     events = ContactEvents(loop, t_out, rec.record, problem.braced)
+    seek = Seek(loop, events) if np.any(problem.seek) else None
     stop_reason, stop_message = None, ""
     t0 = time.perf_counter()
     try:
@@ -133,6 +183,8 @@ def run(problem: Problem, progress: Callable[[float], None] | None = None, *,
         for a, b, ma, mb in problem.segments():
             loop.segment = (a, b, ma, mb)
             y = events.integrate(a, y, b, stats)
+            if seek is not None:
+                seek.at(b, y)
     except PainleveStop as exc:
         stop_reason, stop_message = "painleve", str(exc)
     except LiftOffStop as exc:
@@ -145,7 +197,8 @@ def run(problem: Problem, progress: Callable[[float], None] | None = None, *,
         stop_message += f" (stopped at t = {t_out[rec.reached]:.2f} s)"
     last = rec.reached + 1
     cols: dict[str, Any] = rec.columns(last)
-    return Samples(t=t_out[:last].copy(), **cols, events=events.events, stop_reason=stop_reason,
+    return Samples(t=t_out[:last].copy(), **cols, events=events.events,
+                   plans=[] if seek is None else seek.plans, stop_reason=stop_reason,
                    stop_message=stop_message, steps=stats.steps, rejected=stats.rejected,
                    evaluations=stats.evaluations, jacobians=0, engine="python",
                    wall_time_s=wall)

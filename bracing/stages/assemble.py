@@ -3,12 +3,14 @@ solve (its docstring states every equation). Arrays are copies: the problem owns
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from bracing.problem import Problem
 from bracing.stages.checks import current_gain
 from bracing.stages.setup import RunSetup
-from bracing.stages.tables import placement_tables
+from bracing.stages.tables import placement_tables, seek_directions
 
 
 def payload_schedule(setup: RunSetup) -> tuple[np.ndarray, np.ndarray]:
@@ -26,7 +28,7 @@ def assemble_problem(setup: RunSetup) -> Problem:
                                   setup.constraint)
     n, p = robot.n, robot.p
     times, masses = payload_schedule(setup)
-    est, circle, num = sc.estimator, task.circle, sc.numerics
+    est, circle, num, pl = sc.estimator, task.circle, sc.numerics, sc.placement
     n_out = round(sc.duration_s / sc.output_dt_s)
     payload_grid, table = placement_tables(setup)
     return Problem(
@@ -38,7 +40,11 @@ def assemble_problem(setup: RunSetup) -> Problem:
         D=drv.D_total.copy(), Km=drv.Km.copy(), R=drv.R.copy(), L=drv.L.copy(),
         Kv=drv.Kv.copy(),
         normals=cons.normals.copy(), offsets=cons.offsets.copy(),
-        friction_K=cons.K.copy(), slip_width_mps=float(num.slip_width_mps),
+        friction_K=cons.K.copy(),
+        control_friction_K=np.array([b.friction_K if b.controller_friction_K is None
+                                     else b.controller_friction_K for b in sc.braces[:p]],
+                                    dtype=float),
+        slip_width_mps=float(num.slip_width_mps),
         baumgarte_alpha=float(num.baumgarte_alpha),
         baumgarte_beta=float(num.baumgarte_beta), painleve_ratio=float(num.painleve_ratio),
         circle_center_m=circle.center.copy(), circle_u_m=circle.rho_u.copy(),
@@ -57,10 +63,20 @@ def assemble_problem(setup: RunSetup) -> Problem:
         estimate_time_constant_s=float(est.time_constant_s),
         estimate_initial_kg=float(masses[0] if est.initial_kg is None else est.initial_kg),
         estimate_max_kg=float(est.max_kg),
+        current_noise_A=float(sc.sensors.current_noise_A), noise_seed=int(sc.sensors.noise_seed),
+        noise_dt_s=float(sc.sensors.noise_dt_s),
         online=np.array([b.placement == "online" for b in sc.braces[:p]], dtype=bool),
         placement_payload_kg=payload_grid, placement_target_m=table,
         placement_time_constant_s=float(sc.placement.time_constant_s),
         placement_speed_mps=float(sc.placement.speed_mps),
+        seek=np.array([setup.braced and b.placement == "seek" for b in sc.braces[:p]],
+                      dtype=bool),
+        seek_directions=seek_directions(setup), seek_replan_s=float(pl.replan_s),
+        seek_settle_s=float(pl.settle_s),
+        seek_window_s=float(pl.window_periods * 2.0 * math.pi / circle.omega),
+        seek_radius_max_m=float(pl.radius_max_m), seek_radius_min_m=float(pl.radius_min_m),
+        seek_candidates=int(pl.candidates), seek_replan_payload_kg=float(pl.replan_payload_kg),
+        seek_refresh_s=float(pl.refresh_s), seek_range_m=float(pl.range_m),
         rtol=float(num.rtol), atol=float(num.atol), max_step_s=float(num.max_step_s),
         t_out=np.linspace(0.0, n_out * sc.output_dt_s, n_out + 1),
         theta0=np.asarray(setup.q0, dtype=float).copy())
