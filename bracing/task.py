@@ -112,6 +112,10 @@ class Task:
         brace_Kp, brace_Kd: (p, 3, 3) K_p2y, K_d2y times the projection onto the surface plane
             and the controlled axes [N/m], [N s/m].
         fn_desired: f_nd (p,) [N] (Eq. 28).
+        seek_directions: (p, 2, 3) the unit directions a seeking brace (``placement =
+            "seek"``) searches along [-]: its controlled axes projected into its surface, made
+            orthonormal in axis order (y for the paper's arm, x and y on a horizontal table);
+            zero rows for the other braces and unused slots.
     """
 
     plane: PlaneFrame | None
@@ -125,6 +129,7 @@ class Task:
     brace_Kp: np.ndarray
     brace_Kd: np.ndarray
     fn_desired: np.ndarray
+    seek_directions: np.ndarray
 
     @classmethod
     def build(cls, scenario: Scenario, robot: RobotModel) -> Task:
@@ -177,6 +182,7 @@ class Task:
         p = robot.p
         targets = np.full((p, 3), np.nan)
         kp, kd = np.zeros((p, 3, 3)), np.zeros((p, 3, 3))
+        seek = np.zeros((p, 2, 3))
         for k in range(p):
             b, surf = sc.braces[k], surfaces[k]
             given = b.target_m if b.target_m is not None else b.initial_m
@@ -196,13 +202,37 @@ class Task:
                 if not (math.isfinite(val) and val >= 0):
                     raise InvalidParameter(f"braces[{k}].{name}: must be >= 0, got {val}")
             kp[k], kd[k] = b.kp * proj, b.kd * proj
+            if b.placement == "seek":
+                seek[k] = search_directions(select, un, k, b.axes)
         for name, val in (("kp", sc.hand.kp), ("kd", sc.hand.kd)):
             if not (math.isfinite(val) and val >= 0):
                 raise InvalidParameter(f"hand.{name}: must be >= 0, got {val}")
         return cls(plane=plane, circle=circle, hand_projection=S, hand_axes=hand_axes,
                    hand_Kp=sc.hand.kp * S, hand_Kd=sc.hand.kd * S, surfaces=tuple(surfaces),
                    brace_targets=targets, brace_Kp=kp, brace_Kd=kd,
-                   fn_desired=np.array([b.fn_desired_N for b in sc.braces[:p]], dtype=float))
+                   fn_desired=np.array([b.fn_desired_N for b in sc.braces[:p]], dtype=float),
+                   seek_directions=seek)
+
+
+def search_directions(select: np.ndarray, unit_normal: np.ndarray, k: int,
+                      axes: tuple[int, ...]) -> np.ndarray:
+    """(2, 3) the seek's search directions of brace k [-]: the columns of (I - n n^T) S (S the
+    axes the brace term of Eq. 24 acts on, n the surface's unit normal), orthonormal in axis
+    order (Gram-Schmidt), at most two; a zero second row when the surface leaves one."""
+    cols = (np.eye(3) - np.outer(unit_normal, unit_normal)) @ select
+    found: list[np.ndarray] = []
+    for c in range(3):
+        d = cols[:, c] - sum((cols[:, c] @ e) * e for e in found)
+        if np.linalg.norm(d) > 1e-9 and len(found) < 2:
+            found.append(d / np.linalg.norm(d))
+    if not found:
+        raise ScenarioError(
+            f"braces[{k}].placement: 'seek' needs a direction in the brace's surface on which "
+            f"its position term acts (braces[{k}].axes, or the hand's task axes); the axes "
+            f"{list(axes) or 'of the hand'} have none")
+    out = np.zeros((2, 3))
+    out[:len(found)] = found
+    return out
 
 
 class Geometry:

@@ -18,8 +18,9 @@ its own layer and of the layers below it, never of a layer above:
 2. ``description``: robots, arms, model (the robot from a URDF), scenario, brace_map (the brace
    map's file format and lookup).
 3. ``physics``: constraint (Eq. 2-19), motor (Eq. 20-21, 25), dynamics (Eq. 22), control
-   (Eq. 23-31), task, ik, estimator, placement, limits, metrics (Eq. 29-35), problem (the
-   contract of both engines), rigid_body (Pinocchio's terms of Eq. 20).
+   (Eq. 23-31), task, ik, estimator, placement, sensors (the current sensors' noise), limits,
+   metrics (Eq. 29-35), problem (the contract of both engines), rigid_body (Pinocchio's terms
+   of Eq. 20).
 4. ``engines``: engines (native, python), closed_loop (the whole right-hand side) and
    closed_loop_fused (its fast copy), integrate, events.
 5. ``run``: stages (the stages of one run), simulation, result.
@@ -49,7 +50,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
                      "bracing.brace_map")),
     ("physics", ("bracing.constraint", "bracing.motor", "bracing.dynamics", "bracing.control",
                  "bracing.task", "bracing.ik", "bracing.estimator", "bracing.placement",
-                 "bracing.limits", "bracing.metrics", "bracing.problem", "bracing.rigid_body")),
+                 "bracing.sensors", "bracing.limits", "bracing.metrics", "bracing.problem", "bracing.rigid_body")),
     ("engines", ("bracing.engines", "bracing.engines.*", "bracing.closed_loop",
                  "bracing.closed_loop_fused", "bracing.integrate", "bracing.events")),
     ("run", ("bracing.stages", "bracing.stages.*", "bracing.simulation", "bracing.result")),

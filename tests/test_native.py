@@ -155,6 +155,12 @@ RHS_CASES = {
     "current loop, saturated": (("fig4_braced", "motor.current_loop_gain_V_per_A=20",
                                  "limits=\"saturate\"", "motor.voltage_limit_V=12"), None),
     "pickup_online (estimator, online brace, current loop)": (("pickup_online",), None),
+    "seek, noisy current sensors, the controller's friction (estimator, current loop)": (
+        ("pickup_online", "braces.0.placement=seek", "sensors.current_noise_A=0.3",
+         "braces.0.controller_friction_K=0.2"), None),
+    "seek_case_a (estimator, Eq. 25), noise, another controller friction": (
+        ("seek_case_a", "sensors.current_noise_A=0.2", "braces.0.controller_friction_K=0.3"),
+        None),
 }
 
 

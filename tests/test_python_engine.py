@@ -90,6 +90,10 @@ CASES: dict[str, tuple[Callable[[Path], Problem], tuple[Points, Points]]] = {
     "estimator, online placement, payload ramp": (
         lambda _: _problem("pickup_online", "payload_schedule=[[0,0],[1,0],[3,1.0]]"),
         ((0,), (0,))),
+    "estimator, seeking brace, noisy current sensors, the controller's friction": (
+        lambda _: _problem("pickup_online", "braces.0.placement=seek",
+                           "sensors.current_noise_A=0.3", "braces.0.controller_friction_K=0.2"),
+        ((0,), (0,))),
     "estimator, lifted point still braced": (
         lambda _: dataclasses.replace(_problem("lift_off_fast_circle", "payload_kg=0.2"),
                                       estimator=True), ((), (0,))),

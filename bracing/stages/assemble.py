@@ -10,7 +10,7 @@ import numpy as np
 from bracing.problem import Problem
 from bracing.stages.checks import current_gain
 from bracing.stages.setup import RunSetup
-from bracing.stages.tables import placement_tables, seek_directions
+from bracing.stages.tables import placement_tables
 
 
 def payload_schedule(setup: RunSetup) -> tuple[np.ndarray, np.ndarray]:
@@ -71,7 +71,7 @@ def assemble_problem(setup: RunSetup) -> Problem:
         placement_speed_mps=float(sc.placement.speed_mps),
         seek=np.array([setup.braced and b.placement == "seek" for b in sc.braces[:p]],
                       dtype=bool),
-        seek_directions=seek_directions(setup), seek_replan_s=float(pl.replan_s),
+        seek_directions=task.seek_directions.copy(), seek_replan_s=float(pl.replan_s),
         seek_settle_s=float(pl.settle_s),
         seek_window_s=float(pl.window_periods * 2.0 * math.pi / circle.omega),
         seek_radius_max_m=float(pl.radius_max_m), seek_radius_min_m=float(pl.radius_min_m),

@@ -1,8 +1,8 @@
 """Stage 5: the placement tables of the online braces (beyond the paper): for each payload of a
 grid, where each brace point is sent. An online brace reads them from an optimal-brace map
 (``braces.N.map``, the file format of :mod:`bracing.brace_map`) or from its
-``online_targets``; a fixed brace holds its target on every row. A seeking brace has no table:
-its search directions (:func:`seek_directions`) instead."""
+``online_targets``; a fixed brace holds its target on every row (so does a seeking brace: it
+reads no table, :attr:`bracing.task.Task.seek_directions` instead)."""
 
 from __future__ import annotations
 
@@ -97,31 +97,3 @@ def resolve_map(path: str, k: int) -> Path:
     raise ScenarioError(f"braces[{k}].map: no file '{path}' (relative to the working "
                         "folder, scenarios/ or the project)")
 
-
-def seek_directions(setup: RunSetup) -> np.ndarray:
-    """(p, 2, 3) the unit directions a seeking brace searches along [-]: the world axes its
-    position term of Eq. 24 acts on (``braces.N.axes``, else the hand's task axes), projected
-    into its surface and made orthonormal in axis order (y for the paper's arm, x and y on a
-    horizontal table); zero rows for the other braces and unused slots."""
-    sc, task, p = setup.scenario, setup.task, setup.robot.p
-    out = np.zeros((p, 2, 3))
-    for k, b in enumerate(sc.braces[:p]):
-        if b.placement != "seek":
-            continue
-        select = (np.diag([1.0 if a in b.axes else 0.0 for a in range(3)]) if b.axes
-                  else task.hand_projection)
-        un = task.surfaces[k].unit_normal
-        cols = (np.eye(3) - np.outer(un, un)) @ select
-        found: list[np.ndarray] = []
-        for c in range(3):
-            d = cols[:, c] - sum((cols[:, c] @ e) * e for e in found)
-            if np.linalg.norm(d) > 1e-9 and len(found) < 2:
-                found.append(d / np.linalg.norm(d))
-        if not found:
-            raise ScenarioError(
-                f"braces[{k}].placement: 'seek' needs a direction in the brace's surface on "
-                f"which its position term acts (braces[{k}].axes, or the hand's task axes); "
-                f"the axes {list(b.axes) or 'of the hand'} have none")
-        for a, d in enumerate(found):
-            out[k, a] = d
-    return out
