@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 import pytest
 
-import bracing
 from bracing.engines import native_available
 from bracing.errors import BracingError
 from bracing.placement import SeekPlanner, parabola_step
