@@ -351,3 +351,25 @@ def test_the_cli_refuses_a_bad_seek_field(capfd: pytest.CaptureFixture[str]) -> 
     assert rc == 2 and out == ""
     assert err.count("\n") == 1 and err.startswith("bracing: error: placement.candidates")
 
+
+
+def test_the_replay_shows_the_moving_target(tmp_path: Any) -> None:
+    """The replay of a seek run's folder draws its target b(t): a track whose positions are
+    the timeseries' brace1_target columns at the frame times (a fixed brace draws none)."""
+    from test_replay import clip_tracks, decoded_commands
+
+    from bracing.io import write_run
+    from bracing.replay import ReplayRun, root_names, scene_html
+
+    res = _run("seek_case_a", "duration_s=3")
+    write_run(res, tmp_path / "seek")
+    write_run(_run("seek_case_a", "duration_s=1", "braces.0.placement=fixed"), tmp_path / "fix")
+    runs = [ReplayRun.from_output_dir(tmp_path / name) for name in ("seek", "fix")]
+    tracks = clip_tracks(decoded_commands(scene_html(runs, fps=10.0)))
+    seek_root, fixed_root = root_names(runs)
+    got = tracks[f"/meshcat/{seek_root}/brace_target_0"][".position"].reshape(-1, 3)
+    frames = np.arange(len(got)) / 10.0
+    want = np.stack([np.interp(frames, res.t, res.brace_target[:, 0, a]) for a in range(3)], 1)
+    assert len(got) == 31 and np.abs(got - want).max() < 1e-6
+    assert got[-1, 1] - got[0, 1] > 0.1                     # it moved out along the floor
+    assert f"/meshcat/{fixed_root}/brace_target_0" not in tracks

@@ -15,6 +15,8 @@ Scene graph (meshcat paths, world z up, metres), one root per run, the roots sid
         surface_<j>                 a thin plate on brace surface j (top face on n·x = d)
         brace_<j>                   at brace point j: a sphere and an arrow along n_j whose length
                                     is ``arrow_m_per_n`` · f_n,j(t) (drawn when the run has f_n)
+        brace_target_<j>            a green disc at brace j's target b_j(t) of Eq. 24, when it
+                                    moves (online or seek placement)
         label                       the run's label over a plate in the run's colour
 
 A page carries only what it draws: every mesh file of the URDF visuals is read into vertices

@@ -160,6 +160,8 @@ class ReplayFrames:
         fn: normal brace forces [N], shape (F, p).
         hand: hand positions p_h [m], shape (F, 3).
         brace: brace point positions [m], shape (F, b, 3), b = len(run.brace_frames).
+        brace_target: the moving brace targets [m], shape (F, b, 3) (NaN for a fixed one), or
+            (F, 0, 3) when none moves.
         geom_pos: visual geometry positions [m], shape (F, G, 3).
         geom_quat: visual geometry orientations as quaternions (x, y, z, w), shape (F, G, 4).
         points: a cloud of frame positions [m] that bounds the arm over the run, shape (M, 3).
@@ -172,6 +174,7 @@ class ReplayFrames:
     fn: np.ndarray
     hand: np.ndarray
     brace: np.ndarray
+    brace_target: np.ndarray
     geom_pos: np.ndarray
     geom_quat: np.ndarray
     points: np.ndarray
@@ -212,4 +215,10 @@ def replay_frames(run: ReplayRun, fps: float = DEFAULT_FPS) -> ReplayFrames:
             gquat[k, i] = pin.Quaternion(pose.rotation).coeffs()  # (x, y, z, w)
         if k % stride == 0 or k == n - 1:
             cloud.extend(f.translation.copy() for f in data.oMf)
-    return ReplayFrames(tf, qf, fnf, hand, brace, gpos, gquat, np.array(cloud), robot)
+    targets = run.brace_targets
+    keep = np.append(np.diff(run.t) > 0, True)          # as resample: the last of equal times
+    target_f = (np.stack([np.stack([np.interp(tf, run.t[keep], targets[keep, j, a])
+                                    for a in range(3)], axis=1)
+                          for j in range(targets.shape[1])], axis=1)
+                if targets.shape[0] else np.zeros((n, 0, 3)))
+    return ReplayFrames(tf, qf, fnf, hand, brace, target_f, gpos, gquat, np.array(cloud), robot)

@@ -64,6 +64,8 @@ class ReplayRun:
             frame origins (empty tuple).
         hand_point_m: the hand point in the hand frame [m] (a stylus tip), shape (3,).
         locked_joints: joints the run held at their neutral value (removed from q).
+        brace_targets: the brace targets that move (online or seek placement) [m], shape
+            (N, b, 3), NaN for a brace whose target does not move; empty: none moves.
     """
 
     label: str
@@ -82,6 +84,7 @@ class ReplayRun:
     brace_offsets_m: tuple[np.ndarray, ...] = ()
     hand_point_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     locked_joints: tuple[str, ...] = ()
+    brace_targets: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
 
     def __post_init__(self) -> None:
         put = object.__setattr__
@@ -119,6 +122,11 @@ class ReplayRun:
             raise InvalidParameter(f"brace_offsets_m: run '{self.label}' needs one offset per "
                                    f"brace frame ({len(frames)}), got {len(offsets)}")
         put(self, "brace_offsets_m", offsets)
+        targets = np.asarray(self.brace_targets, dtype=float)
+        if targets.size and targets.shape != (t.size, len(frames), 3):
+            raise InvalidParameter(f"brace_targets: run '{self.label}' needs shape ({t.size}, "
+                                   f"{len(frames)}, 3) or none, got {np.shape(self.brace_targets)}")
+        put(self, "brace_targets", targets if targets.size else np.zeros((0, len(frames), 3)))
         put(self, "t", t)
         put(self, "q", q)
         put(self, "fn", fn)
@@ -215,6 +223,11 @@ class ReplayRun:
         elif "normal" in get("target"):
             normal = numbers("target.normal", get("target.normal"), (3,))
         name, mode = str(get("name")), str(sc.get("mode", ""))
+        # the moving brace targets (online or seek placement): brace<j>_target_{x,y,z}
+        moving = [j for j in range(len(frames)) if f"brace{j + 1}_target_x" in cols]
+        targets = np.full((cols["t"].size, len(frames), 3), np.nan)
+        for j in moving:
+            targets[:, j] = np.stack([cols[f"brace{j + 1}_target_{a}"] for a in "xyz"], axis=1)
         try:
             return cls(
                 label=label if label is not None else (f"{name} ({mode})" if mode else name),
@@ -235,6 +248,7 @@ class ReplayRun:
                 hand_point_m=numbers("hand.point_m", (sc.get("hand") or {}).get(
                     "point_m", (0.0, 0.0, 0.0)), (3,)),
                 locked_joints=tuple(sc.get("locked_joints") or ()),
+                brace_targets=targets if moving else np.zeros((0, len(frames), 3)),
             )
         except InvalidParameter as exc:
             raise ReplayError(f"replay: {folder}: {exc}") from None

@@ -274,6 +274,12 @@ def _draw_braces(vis: meshcat.Visualizer, anim: _Animation, run: ReplayRun, fr: 
     arrow length [m]; the shaft runs from the tail to the cone, the cone ends at y = 0."""
     head_h, tiny = ARROW_HEAD_M, 1e-6
     for j, (normal, _d) in enumerate(run.surfaces):
+        if fr.brace_target.shape[1] and np.all(np.isfinite(fr.brace_target[:, j])):
+            # the moving target b_j(t) of Eq. 24 (online or seek placement): a disc on the surface
+            mark = vis[f"{root}/brace_target_{j}"]
+            mark.set_transform(_pose(_frame_with(normal, 1), fr.brace_target[0, j]))
+            mark["disc"].set_object(mg.Cylinder(0.003, radius=0.03), _material(0x27AE60, 0.8))
+            anim.track(mark.path.lower(), "position", "vector3", fr.brace_target[:, j])
         node = vis[f"{root}/brace_{j}"]
         node.set_transform(_pose(_frame_with(normal, 1), fr.brace[0, j]))  # local y = n
         anim.track(node.path.lower(), "position", "vector3", fr.brace[:, j])
