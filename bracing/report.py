@@ -309,7 +309,9 @@ SECTIONS = {
 CAPTIONS = {
     "beyond_fair": "Beyond the paper: braced, free (Eq. 31) and free with gravity compensation",
     "beyond_online": "Beyond the paper: online bracing after a 1 kg pick-up, against two fixed "
-                     "braces",
+                     "braces and the seek",
+    "beyond_seek": "Beyond the paper: the seek on case A, target and power against the optimum "
+                   "of bracing optimize",
     "fig03": "Fig. 3: hand position y(t), z(t), braced vs free, with the target",
     "fig04": "Fig. 4: energy E(t) of Eq. 30, braced vs free",
     "fig05": "Fig. 5: motor currents (a) and voltages (b), free",
@@ -445,6 +447,35 @@ def _beyond_section(beyond: Mapping[str, Any] | None) -> list[str]:
                   f"N; lift-offs: {_fmt(online.get('lift_offs'))}; the elbow travels "
                   f"{_fmt(online.get('brace_travel_m'))} m with its residual at most "
                   f"{_fmt(online.get('max_constraint_violation_m'))} m", ""]
+    lines += _seek_section(beyond.get("seek") or {})
+    return lines
+
+
+def _seek_section(seek: Mapping[str, Any]) -> list[str]:
+    """The seek without a map (case A from both sides at two payloads; pickup_online)."""
+    if not seek:
+        return []
+    lines = ["### The seek: the brace finds its place without a map", "",
+             "`seek_case_a`: case A (Fig. 14), the payload estimated from 0 kg, the elbow "
+             "starting at 0.40 m or 0.85 m. Every 0.5 s the controller may re-plan: it predicts "
+             "with its own model, from its present state, the energy of one circle period 10 s "
+             "ahead for 5 candidate targets along the floor and steps to the vertex of the "
+             "parabola through the best (docs/assumptions.md). Against the optimum `bracing "
+             "optimize` finds on the same cell (E*, Eq. 35) and a run braced there from the "
+             "start, over the last 30 s:", ""]
+    rows = [[name, c.get("final_target_m"), c.get("optimum_m"),
+             c.get("max_distance_to_optimum_last_30s_m"), c.get("settled_within_1cm_s"),
+             c.get("energy_last_30s_J"), c.get("fixed_energy_last_30s_J"),
+             c.get("max_fn_error_after_1s_N")] for name, c in (seek.get("cases") or {}).items()]
+    lines += [*_table(("run", "target at T [m]", "optimum [m]", "max distance, last 30 s [m]",
+                       "within 1 cm from [s]", "E last 30 s [J]", "braced at the optimum [J]",
+                       "max abs(f_n - f_nd) [N]"), rows), ""]
+    if seek.get("pickup_over_map") is not None:
+        lines += [f"- `pickup_online` with the seek instead of the map: "
+                  f"{_fmt(100 * seek['pickup_saving_vs_best_fixed'])} % below the better fixed "
+                  f"brace; the map's energy is {_fmt(1 / seek['pickup_over_map'])} of the seek's "
+                  "(the map answers at once, the seek searches: docs/differences.md, \"The "
+                  "seek\")", ""]
     return lines
 
 
@@ -498,7 +529,7 @@ def write_report(results: Mapping[str, Any], figures: Mapping[str, str],
                       *_not_run_section(results.get("sweep_grid"))]
     if "beyond" in results:
         lines += ["## Beyond the paper", "", *_beyond_section(results.get("beyond"))]
-        keys = ("beyond_fair", "beyond_online")
+        keys = ("beyond_fair", "beyond_online", "beyond_seek")
         lines += _figures(figures, keys, out)
         placed.update(keys)
     lines += ["## Replay", ""]

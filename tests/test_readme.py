@@ -150,6 +150,15 @@ def _figures_are_this_runs(results: Path, printed: dict[str, str]) -> None:
     want += [f"**{100 * online['saving_vs_best_fixed']:.1f} % saving**",
              f"within {100 * online['estimate_relative_error_from_2s_after_pickup']:.1f} %",
              f"<= {online['max_fn_error_after_1s_N']:.2f} N"]
+    seek = data["beyond"]["seek"]
+    for case in ("0.6 kg from 0.40 m", "1.2 kg from 0.40 m"):
+        c = seek["cases"][case]
+        want += [f"{c['final_target_m']:.4f} m", f"({c['optimum_m']:.4f} m)" if case[0] == "1"
+                 else f"{c['optimum_m']:.4f} m)", f"{c['energy_last_30s_J']:,.0f} J against "
+                 f"{c['fixed_energy_last_30s_J']:,.0f} J"]
+    want += [f"the seek: {online['energy_J']['seek']:,.0f} J",
+             f"**{100 * seek['pickup_saving_vs_best_fixed']:.1f} % below the better fixed brace**",
+             f"the map is {100 * (seek['pickup_over_map'] - 1):.1f} % better"]
     cell = _optimized(printed, "fig16_base", "braces.0.target_m.0")
     want += [f"{next(iter(cell['best'].values())):.4f} m",
              f"E* {cell['objective_value']:,.0f} J in {cell['evaluations']} runs"]
