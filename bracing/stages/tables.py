@@ -1,7 +1,8 @@
 """Stage 5: the placement tables of the online braces (beyond the paper): for each payload of a
 grid, where each brace point is sent. An online brace reads them from an optimal-brace map
 (``braces.N.map``, the file format of :mod:`bracing.brace_map`) or from its
-``online_targets``; a fixed brace holds its target on every row.
+``online_targets``; a fixed brace holds its target on every row (so does a seeking brace: it
+reads no table, :attr:`bracing.task.Task.seek_directions` instead).
 
 Outside its table's payloads an online brace holds the target of the nearest end (both
 engines, :mod:`bracing.problem`): a payload, or its estimate, beyond the map is not an error
@@ -166,3 +167,4 @@ def resolve_map(path: str, k: int) -> Path:
             return cand
     raise ScenarioError(f"braces[{k}].map: no file '{path}' (relative to the working "
                         "folder, scenarios/ or the project)")
+
