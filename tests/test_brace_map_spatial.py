@@ -168,7 +168,8 @@ def test_an_online_brace_beyond_its_map_says_what_it_used(
     err = capfd.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("bracing: warning: braces[0]: the payload "
                                                "estimate reached 2.")
-    assert "above the 0-1.2 kg of its map maps/case_a_z0.5.parquet" in err[0]
+    assert "above the 0-1.2 kg of its map " in err[0]
+    assert "maps/case_a_z0.5.parquet;" in err[0]   # the map's path, resolved (as scenario.json)
     assert "the brace target for 1.2 kg was used above 1.2 kg" in err[0]
     bmap = BraceMap.load(REPO / "maps" / "case_a_z0.5.parquet")
     assert res.payload_est_kg[-1] > 1.9

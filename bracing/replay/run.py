@@ -192,30 +192,12 @@ class ReplayRun:
             raise ReplayError(f"replay: {ts_path} has no column 'q1'")
         if "t" not in cols:
             raise ReplayError(f"replay: {ts_path} has no column 't'")
-        braces = get("braces")
-        if not isinstance(braces, list):
-            raise ReplayError(f"replay: {sc_path} field 'braces' must be a list")
-        frames, surfaces, offsets = [], [], []
-        for j, brace in enumerate(braces):
-            if not isinstance(brace, dict):
-                raise ReplayError(f"replay: {sc_path} field 'braces[{j}]' must be an object")
-            # a brace point is a frame, or a point point_m [m] in a link's frame
-            frame = brace.get("frame") if brace.get("frame") is not None else brace.get("link")
-            offset = brace.get("offset_m", brace.get("surface_offset_m"))  # both spellings
-            for key, value in (("frame", frame), ("normal", brace.get("normal")),
-                               ("offset_m", offset)):
-                if value is None:
-                    raise ReplayError(f"replay: {sc_path} has no field 'braces[{j}].{key}'")
-            frames.append(str(frame))
-            normal = numbers(f"braces[{j}].normal", brace["normal"], (3,))
-            surfaces.append((normal, float(numbers(f"braces[{j}].offset_m", offset, (1,))[0])))
-            point = brace.get("point_m")   # the point in the frame (or link) [m]
-            offsets.append(np.zeros(3) if point is None else
-                           numbers(f"braces[{j}].point_m", point, (3,)))
+        frames, surfaces, offsets = _brace_points(sc_path, get("braces"), numbers)
         p = _count_columns(cols, "fn")
-        if p == 0 and mode_of(sc) == "free" and frames and "brace1_x" not in cols:
+        if p == 0 and mode_of(sc) == "free" and frames and not (
+                "brace1_x" in cols or "elbow_y" in cols):
             # a free run whose robot lacks the scenario's brace points ran without them (the
-            # time series records none): it is replayed without them too
+            # time series records no brace point): it is replayed without them too
             frames, surfaces, offsets = [], [], []
         if p not in (0, len(frames)):
             raise ReplayError(f"replay: {ts_path} has {p} columns fn1..fn{p} but {sc_path} lists "
@@ -256,6 +238,34 @@ class ReplayRun:
             )
         except InvalidParameter as exc:
             raise ReplayError(f"replay: {folder}: {exc}") from None
+
+
+def _brace_points(sc_path: Path, braces: Any, numbers: Any
+                  ) -> tuple[list[str], list[tuple[np.ndarray, float]], list[np.ndarray]]:
+    """The brace points of a run's scenario.json ``braces``: their frames (or links), surfaces
+    (unit normal, offset [m]) and points in their frames [m]."""
+    if not isinstance(braces, list):
+        raise ReplayError(f"replay: {sc_path} field 'braces' must be a list")
+    frames: list[str] = []
+    surfaces: list[tuple[np.ndarray, float]] = []
+    offsets: list[np.ndarray] = []
+    for j, brace in enumerate(braces):
+        if not isinstance(brace, dict):
+            raise ReplayError(f"replay: {sc_path} field 'braces[{j}]' must be an object")
+        # a brace point is a frame, or a point point_m [m] in a link's frame
+        frame = brace.get("frame") if brace.get("frame") is not None else brace.get("link")
+        offset = brace.get("offset_m", brace.get("surface_offset_m"))  # both spellings
+        for key, value in (("frame", frame), ("normal", brace.get("normal")),
+                           ("offset_m", offset)):
+            if value is None:
+                raise ReplayError(f"replay: {sc_path} has no field 'braces[{j}].{key}'")
+        frames.append(str(frame))
+        normal = numbers(f"braces[{j}].normal", brace["normal"], (3,))
+        surfaces.append((normal, float(numbers(f"braces[{j}].offset_m", offset, (1,))[0])))
+        point = brace.get("point_m")   # the point in the frame (or link) [m]
+        offsets.append(np.zeros(3) if point is None else
+                       numbers(f"braces[{j}].point_m", point, (3,)))
+    return frames, surfaces, offsets
 
 
 def mode_of(scenario: dict[str, Any]) -> str:
