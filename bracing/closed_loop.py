@@ -26,7 +26,16 @@ import numpy as np
 
 from bracing.closed_loop_fused import FusedPointLoop
 from bracing.constraint import BraceConstraint, PlaneSurface
-from bracing.control import BracingController, CircleTarget, FreeController, HandTask, Saturation
+from bracing.control import (
+    BracingController,
+    CircleTarget,
+    FreeController,
+    HandTarget,
+    HandTask,
+    LimitBarrier,
+    PathTarget,
+    Saturation,
+)
 from bracing.dynamics import CoupledDynamics, PayloadArm, StateTerms
 from bracing.estimator import ObserverGains, PayloadObserver
 from bracing.motor import DriveParameters, VoltageLaw
@@ -109,14 +118,20 @@ class ClosedLoop:
                     for nv, d in zip(pr.normals, pr.offsets, strict=True)]
         self.constraint = BraceConstraint([int(f) for f in pr.brace_fids], surfaces,
                                           [float(k) for k in pr.friction_K], pr.slip_width_mps)
-        target = CircleTarget.from_vectors(pr.circle_center_m, pr.circle_u_m, pr.circle_v_m,
-                                           pr.circle_omega)
+        target: HandTarget = (
+            PathTarget(tuple(pr.target_t_s.tolist()), pr.target_coeffs) if len(pr.target_t_s)
+            else CircleTarget.from_vectors(pr.circle_center_m, pr.circle_u_m, pr.circle_v_m,
+                                           pr.circle_omega))
         self.hand = HandTask(target, pr.hand_Kp, pr.hand_Kd)
         sat = Saturation(pr.effort_limit_Nm, pr.voltage_limit_V) if pr.saturate else None
         self.saturation = sat
         self.voltage_law = VoltageLaw(pr.Kv, pr.Km, pr.current_loop_gain_V_per_A,
                                       pr.voltage_limit_V if pr.saturate else None)
-        self.free = FreeController(self.hand, pr.Kv, pr.free_gravity_compensation, sat)
+        #: the null-space posture torque of the joint limits, or None (problem.py)
+        self.avoid = (LimitBarrier(pr.limit_gain, pr.limit_lower, pr.limit_upper,
+                                   pr.limit_margin) if pr.limit_avoidance else None)
+        self.free = FreeController(self.hand, pr.Kv, pr.free_gravity_compensation, sat,
+                                   self.avoid)
         self.observer = (PayloadObserver(PayloadArm(pr.model, pr.hand_fid, pr.payload_fid).model,
                                          pr.payload_fid, pr.D,
                                          ObserverGains(pr.observer_gain_per_s,
@@ -157,7 +172,8 @@ class ClosedLoop:
             pr, idx = self.problem, list(points)
             self._ctrl[points] = BracingController(self.hand, pr.fn_desired_N[idx],
                                                    pr.brace_Kp[idx], pr.brace_Kd[idx], pr.Kv,
-                                                   pr.weighted_inverse, self.saturation)
+                                                   pr.weighted_inverse, self.saturation,
+                                                   self.avoid)
         return self._ctrl[points]
 
     def payload(self, t: float) -> float:
@@ -254,14 +270,7 @@ class ClosedLoop:
             if pr.estimator:
                 self.ctrl_arm.set_payload(m_ctrl)
             st_c = plan.ctrl.terms(q, dtheta, gravity=plan.ctrl_gravity)
-        if plan.controller is None:
-            tau = self.free.torque(t, st_c)                                # Eq. 31
-        elif plan.targets is not None:                                     # fixed braces
-            tau = plan.controller.torque(t, st_c, plan.targets)            # Eq. 23-24
-        else:
-            b, db = self.targets(y, m_ctrl)
-            idx = plan.control_idx
-            tau = plan.controller.torque(t, st_c, b[idx], db[idx])
+        tau = self._command(plan, t, y, st_c, m_ctrl)                       # Eq. 23-24 / 31
         v = self.voltage_law.voltage(tau, dtheta, i)         # Eq. 25 (or a current loop)
         tau_m = self.drive.torque(i)                                       # Eq. 20
         ddtheta, fn = plan.plant.accelerations(st, tau_m)                  # Eq. 1, 20 (Painlevé)
@@ -279,6 +288,38 @@ class ClosedLoop:
             parts += [db[k] for k in lay.online]
         parts += [v * i, self._loss_rates(st, fn, i, dtheta)]              # Eq. 29
         return np.concatenate(parts), fn, v, st
+
+    def _command(self, plan: SetPlan, t: float, y: np.ndarray, st_c: StateTerms,
+                 m_ctrl: float) -> np.ndarray:
+        """The torque command tau [N·m] of the controller's terms ``st_c`` (Eq. 23-24, or the
+        free law of Eq. 31), clipped with ``saturate``."""
+        theta = y[self.layout.theta] if self.avoid is not None else None
+        if plan.controller is None:
+            return self.free.torque(t, st_c, theta)                        # Eq. 31
+        if plan.targets is not None:                                       # fixed braces
+            return plan.controller.torque(t, st_c, plan.targets, None, theta)   # Eq. 23-24
+        b, db = self.targets(y, m_ctrl)
+        idx = plan.control_idx
+        return plan.controller.torque(t, st_c, b[idx], db[idx], theta)
+
+    def command(self, t: float, y: np.ndarray, contact: Points, control: Points) -> np.ndarray:
+        """The controller's torque command tau [N·m] at (t [s], y) for these sets, by the
+        classes of the equations (the fused copy gives the same numbers)."""
+        plan = self._plans.get((contact, control)) or self.plan(contact, control)
+        pr, lay = self.problem, self.layout
+        theta, dtheta = y[lay.theta], y[lay.dtheta]
+        q = self.q_of(theta) if self._unbounded else theta
+        m_plant = self.payload(t)
+        m_ctrl = float(y[lay.m_hat]) if pr.estimator else m_plant
+        self.plant.set_payload(m_plant)
+        st = plan.plant.terms(q, dtheta, gravity=plan.plant_gravity)
+        if plan.ctrl is None:
+            st_c = st
+        else:
+            if pr.estimator:
+                self.ctrl_arm.set_payload(m_ctrl)
+            st_c = plan.ctrl.terms(q, dtheta, gravity=plan.ctrl_gravity)
+        return self._command(plan, t, y, st_c, m_ctrl)
 
     def _loss_rates(self, st: StateTerms, fn: np.ndarray, i: np.ndarray,
                     dtheta: np.ndarray) -> np.ndarray:
@@ -314,6 +355,8 @@ class ClosedLoop:
         return out
 
     def initial_state(self) -> np.ndarray:
+        """y(0) of :mod:`bracing.problem` ("Initial state"): with ``current_from_command``,
+        i_j(0) = tau_j(0) / K_m,j, tau(0) the command at the initial state and sets."""
         pr, lay = self.problem, self.layout
         y = np.zeros(lay.size)
         y[lay.theta] = pr.theta0
@@ -322,4 +365,9 @@ class ClosedLoop:
             # p_hat(0) = M_0 theta_dot(0) = 0
         for k in lay.online:
             y[lay.b[k]] = pr.brace_target_m[k]
+        start = np.asarray(pr.current_from_command, dtype=bool)
+        if start.any():
+            sets = tuple(range(pr.p)) if pr.braced else ()
+            tau = self.command(0.0, y, sets, sets)
+            y[lay.i] = np.where(start, tau / pr.Km, 0.0)
         return y

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pinocchio as pin
 
+from bracing.control import CircleTarget, limit_torque, null_space_rows
 from bracing.dynamics import NO_FORCE, CoupledDynamics
 from bracing.model import LWA
 
@@ -122,8 +123,13 @@ class FusedPointLoop:
         self.ctrl = FusedPointTerms(plan.ctrl) if plan.ctrl is not None else None
         self.estimator = pr.estimator
         hand = loop.hand
-        self.xyz, self.w = hand.target.per_axis, hand.target.omega
+        # the circle's arithmetic is written out below; a path is evaluated by its class
+        self.circle = isinstance(hand.target, CircleTarget)
+        self.path = None if self.circle else hand.target
+        if isinstance(hand.target, CircleTarget):
+            self.xyz, self.w = hand.target.per_axis, hand.target.omega
         self.Kp, self.Kd = hand.Kp, hand.Kd
+        self.avoid = loop.avoid
         law = plan.controller
         self.braced = law is not None
         sat = loop.saturation
@@ -146,6 +152,22 @@ class FusedPointLoop:
         self.jsum: Callable[[list[float]], float] = (
             sum if pr.n < 8 else lambda terms: float(np.sum(terms)))
 
+    def hand_errors(self, t: float, hand: np.ndarray, hand_vel: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+        """(r_d - r_4 [m], rdot_d - rdot_4 [m/s]) at t [s]: the circle's arithmetic of
+        :meth:`~bracing.control.CircleTarget.errors` written out, or a path's own."""
+        if self.path is not None:
+            return self.path.errors(t, hand, hand_vel)
+        w = self.w
+        c, s = math.cos(w * t), math.sin(w * t)
+        (x0, u0, w0), (x1, u1, w1), (x2, u2, w2) = self.xyz   # c, rho u, rho v (Eq. 26-27)
+        h0, h1, h2 = hand.tolist()
+        hv0, hv1, hv2 = hand_vel.tolist()
+        return (np.array((x0 + c * u0 + s * w0 - h0, x1 + c * u1 + s * w1 - h1,
+                          x2 + c * u2 + s * w2 - h2)),
+                np.array((w * (c * w0 - s * u0) - hv0, w * (c * w1 - s * u1) - hv1,
+                          w * (c * w2 - s * u2) - hv2)))
+
     def evaluate(self, t: float, y: np.ndarray, rates: bool
                  ) -> tuple[np.ndarray | None, np.ndarray, np.ndarray, np.ndarray, Any]:
         """(dy/dt or None, f_n [N], v [V], the hand r_4 [m], the contact point's position (3,)
@@ -166,17 +188,13 @@ class FusedPointLoop:
             c_terms = self.ctrl.terms(q, dtheta, self.plan.ctrl_gravity)
         _, _, c_hand, c_J_hand, c_hand_vel, c_g, c_brace = c_terms
         # the hand term of Eq. 24 / 31: J_4^T [K_p4 (r_d - r_4) + K_d4 (rdot_d - rdot_4)]
-        w = self.w
-        c, s = math.cos(w * t), math.sin(w * t)
-        (x0, u0, w0), (x1, u1, w1), (x2, u2, w2) = self.xyz     # c, rho u, rho v (Eq. 26-27)
-        h0, h1, h2 = c_hand.tolist()
-        hv0, hv1, hv2 = c_hand_vel.tolist()
-        err = np.array((x0 + c * u0 + s * w0 - h0, x1 + c * u1 + s * w1 - h1,
-                        x2 + c * u2 + s * w2 - h2))
-        rate = np.array((w * (c * w0 - s * u0) - hv0, w * (c * w1 - s * u1) - hv1,
-                         w * (c * w2 - s * u2) - hv2))
+        err, rate = self.hand_errors(t, c_hand, c_hand_vel)
         p = c_J_hand.T.dot(self.Kp.dot(err) + self.Kd.dot(rate))
+        c_Minv = c_terms[0]
         if not self.braced:                                 # Eq. 31 (+ g(q))
+            if self.avoid is not None:                      # + the posture term
+                p = p + limit_torque(self.avoid, theta, c_Minv,
+                                     null_space_rows(c_J_hand, self.Kp, []))
             tau = p + c_g if self.gravity_comp else p
         else:                                               # Eq. 23-24, one point
             r, J, rdot, _, _, _, Cq, _, _, _, B, Mc, A, a = c_brace
@@ -186,6 +204,9 @@ class FusedPointLoop:
                 bs, dbs = loop.targets(y, m_ctrl)
                 b, db = bs[self.k], dbs[self.k]
             p = p + J.T.dot(self.Kp_b.dot(b - r) + self.Kd_b.dot(db - rdot))
+            if self.avoid is not None:                      # + the posture term
+                p = p + limit_torque(self.avoid, theta, c_Minv,
+                                     null_space_rows(c_J_hand, self.Kp, [(J, self.Kp_b, Cq)]))
             rhs = a - A * self.fnd - float(B.dot(p))                  # a - A f_nd - B p
             # C_q^T M_c^-1 (...) + p (inertia-weighted) or B^+ (...) + p, B^+ = B^T / (B B^T)
             tau = (Cq * (rhs / Mc) if self.weighted else B / float(B.dot(B)) * rhs) + p

@@ -63,6 +63,16 @@ def _fn_error_after(result: SimulationResult, t_from: float) -> float | None:
     return float(np.max(err)) if err.size else None
 
 
+def _voltage_limit(result: SimulationResult) -> dict[str, Any]:
+    """``{"voltage_limit_V": [...]}`` (per joint, None where none) beside the peak |v| when the
+    scenario sets ``motor.voltage_limit_V``, else nothing (the summary of a run without one is
+    as it was)."""
+    if result.scenario.motor.voltage_limit_V is None:
+        return {}
+    joints = result.limits.get("joints", [])
+    return {"voltage_limit_V": [j.get("voltage_limit_V") for j in joints]}
+
+
 def summarize(result: SimulationResult) -> dict[str, Any]:
     """Headline numbers of a run, all SI."""
     sc = result.scenario
@@ -88,6 +98,7 @@ def summarize(result: SimulationResult) -> dict[str, Any]:
                                        else None),
         "max_abs_current_A": np.max(np.abs(result.i), axis=0).tolist(),
         "max_abs_voltage_V": np.max(np.abs(result.v), axis=0).tolist(),
+        **_voltage_limit(result),
         "sim_time_s": float(result.t[-1]),
         "wall_time_s": result.wall_time_s,
         "engine": result.engine,

@@ -168,6 +168,15 @@ def _target_of(result: SimulationResult) -> tuple[tuple[float, float], float]:
     return (float(c[1]), float(c[2])), float(sc.target.radius_m)
 
 
+def _target_curve(result: SimulationResult) -> tuple[np.ndarray, np.ndarray]:
+    """The target drawn in the y-z plane: the circle (Eq. 26-27), or the path of the reference
+    r_d(t) at the samples for a target that is not a circle (waypoints, a CSV file)."""
+    if result.scenario.target.kind != "circle":
+        return result.hand_d[:, 1], result.hand_d[:, 2]
+    center, radius = _target_of(result)
+    return _circle(center, radius)
+
+
 def _first_run(exp: TrackingExperiment) -> SimulationResult:
     for rs in exp.runs.values():
         if rs:
@@ -273,12 +282,15 @@ def fig07_starts(exp_tracking: TrackingExperiment, path: PathLike) -> Path:
     arm of start 1 (braced run when there is one), elbow on the floor z = 0."""
     exp = exp_tracking
     ref = exp.runs["braced"][0] if exp.runs.get("braced") else _first_run(exp)
-    center, radius = _target_of(ref)
+    center, _ = _target_of(ref)
     fig = _figure(6.5, 4.5)
     ax = fig.subplots()
-    cy, cz = _circle(center, radius)
-    ax.plot(cy, cz, "--", color=TARGET_COLOR, lw=1.0, label="target circle (Eq. 26-27)")
-    ax.plot(*center, "+", color=TARGET_COLOR, ms=8)
+    cy, cz = _target_curve(ref)
+    circle = ref.scenario.target.kind == "circle"
+    ax.plot(cy, cz, "--", color=TARGET_COLOR, lw=1.0,
+            label="target circle (Eq. 26-27)" if circle else "target path")
+    if circle:
+        ax.plot(*center, "+", color=TARGET_COLOR, ms=8)
     pts = arm_points(ref.scenario, ref.q[0], ref.hand_axes[:2] if len(ref.hand_axes) >= 2
                      else (1, 2))
     _draw_arm(ax, pts, _mode_color(ref), label=f"initial arm, start 1 ({ref.scenario.mode})")
@@ -375,8 +387,7 @@ def fig10_configurations(exp_tracking: TrackingExperiment, path: PathLike,
     for ax, (nm, lab) in zip(axs, panels, strict=True):
         res = exp.runs[nm][start]
         cmap = _cmap(BRACED_CMAP if nm == "braced" else FREE_CMAP)
-        center, radius = _target_of(res)
-        cy, cz = _circle(center, radius)
+        cy, cz = _target_curve(res)
         ax.plot(cy, cz, "--", color=TARGET_COLOR, lw=1.0, label="target")
         ax.plot(res.hand[:, 1], res.hand[:, 2], ":", color="0.4", lw=0.8, label="hand path")
         times = _strobe_times(float(res.t[-1]), fine_dt_s, fine_until_s, coarse_dt_s)

@@ -71,12 +71,25 @@ have just lifted off and are still braced, see lift-off below).
 
 Hand target (Eq. 26-27): r_d = c + cos(w t) rho_u + sin(w t) rho_v,
 rdot_d = w (cos(w t) rho_v - sin(w t) rho_u); hand r_h, J_h (3, n) at ``hand_fid``.
+A path target (``target_t_s`` not empty, w >= 2 waypoints; beyond the paper) replaces the
+circle: piece k = the last with t_k <= t (k = 0 before t_0), s = max(t - t_k, 0), and with
+(c0, c1, c2, c3) = ``target_coeffs[k]`` (per axis)
+    r_d = c0 + s (c1 + s (c2 + s c3)),   rdot_d = c1 + s (2 c2 + s (3 c3))
+(a clamped cubic spline at rest at both ends; the last row holds the last waypoint).
 
     p = J_h^T [Kp_h (r_d - r_h) + Kd_h (rdot_d - J_h theta_dot)]
       + sum_{k in control} J_k^T [Kp_k (b_k - r_k) + Kd_k (bdot_k - rdot_k)]          (Eq. 24)
 
 (Kp_h, Kd_h (3, 3) already hold the task-axis selection; Kp_k, Kd_k (3, 3) the projection onto
 the surface plane and the controlled axes; b_k is the brace target, bdot_k its rate, 0 when fixed.)
+With ``limit_avoidance`` (beyond the paper) p (and the free law's tau) also holds the posture
+torque N tau_U: tau_U,j = -K_j s_up^2 (s_up > 0) + K_j s_lo^2 (s_lo > 0), s_up = (theta_j -
+(hi_j - delta_j)) / delta_j, s_lo = ((lo_j + delta_j) - theta_j) / delta_j (K_j =
+``limit_gain``, lo, hi = ``limit_lower``, ``limit_upper``, delta = ``limit_margin``; none where a
+limit is infinite or K_j = 0), and N tau_U = tau_U - X^T G^+ X M^-1 tau_U, G = X M^-1 X^T, with
+the rows X = [Kp_h / max|Kp_h| J_h; per control point Kp_k / max|Kp_k| J_k (if Kp_k != 0) and
+Cq_k] (free: the hand's rows only), M^-1 the controller's, G^+ over the eigenvalues above 1e-10
+times the largest (a matrix without rows, or tau_U = 0: N tau_U = tau_U).
 Braced (control set non-empty), Eq. 23:
     Moore-Penrose:     tau = B^+ (a - A f_nd) + (I - B^+ B) p,  B^+ = B^T (B B^T)^-1
     inertia-weighted:  tau = Cq^T M_c^-1 (a - A f_nd - B p) + p
@@ -112,6 +125,12 @@ clamped at the ends; m_hat = m(t) without estimator):
 Energy quadratures (Eq. 29-30 and the power balance): d/dt of
 E_in_j = v_j i_j (n), then losses: R i^2 (sum), D theta_dot^2 (sum, D = D + D_m), the friction loss
 sum_k K_k f_n,k (s_k . rdot_k), and the normal-force work sum_k f_n,k P_k Cdot_k (contact set).
+
+Initial state: theta(0) = ``theta0``, theta_dot(0) = 0, p_hat(0) = 0, m_hat(0) =
+``estimate_initial_kg``, b_k(0) = ``brace_target_m[k]``, the quadratures 0, and the currents
+i_j(0) = tau_j(0) / K_m,j where ``current_from_command[j]``, else 0, with tau(0) the controller's
+torque command (after the torque clip) at t = 0 and that state, with the initial sets (the
+command does not depend on i).
 
 Contact events (unilateral contact)
 -----------------------------------
@@ -201,6 +220,8 @@ class Problem:
         painleve_ratio: stop threshold (see Painlevé) [-].
         circle_center_m, circle_u_m, circle_v_m: (3,) c, rho u, rho v of Eq. 26-27 [m].
         circle_omega: w [rad/s].
+        target_t_s: (w,) the path target's waypoint times [s] (w = 0: the circle).
+        target_coeffs: (w, 4, 3) its spline pieces (c0 [m], c1 [m/s], c2 [m/s^2], c3 [m/s^3]).
         hand_Kp, hand_Kd: (3, 3) K_p4 [N/m], K_d4 [N s/m] with the task-axis selection.
         brace_Kp, brace_Kd: (p, 3, 3) brace position gains with projections [N/m], [N s/m].
         brace_target_m: (p, 3) fixed brace targets b_k (initial b_k when online) [m].
@@ -211,6 +232,9 @@ class Problem:
         saturate: clip tau at ``effort_limit_Nm`` and v at ``voltage_limit_V``.
         current_loop_gain_V_per_A: (n,) K_i of a current-controlled drive [V/A]; all 0: Eq. 25.
         effort_limit_Nm, voltage_limit_V: (n,) limits [N m], [V] (inf: none).
+        limit_avoidance: add the null-space posture torque of the joint limits.
+        limit_gain: (n,) K_j [N m or N].  limit_lower, limit_upper: (n,) [rad or m] (inf: none).
+        limit_margin: (n,) delta_j [rad or m] (> 0 where both limits are finite and K_j > 0).
         lift_off_continue: a lift-off does not stop the run.
         lift_off_gap_m: release height of a lifted brace point [m].
         estimator: the controller estimates the payload (else it knows m(t)).
@@ -222,7 +246,9 @@ class Problem:
         placement_time_constant_s: tau_b [s].  placement_speed_mps: v_max [m/s].
         rtol, atol: integration tolerances.  max_step_s: largest step [s].
         t_out: (N,) output times [s], t_out[0] = 0.
-        theta0: (n,) initial joint angles [rad] (theta_dot(0) = 0, i(0) = 0).
+        theta0: (n,) initial joint angles [rad] (theta_dot(0) = 0).
+        current_from_command: (n,) i_j(0) = tau_j(0) / K_m,j [A] (the controller's command at
+            the initial state, which does not depend on i) where True, else i_j(0) = 0.
     """
 
     model: pin.Model
@@ -250,6 +276,8 @@ class Problem:
     circle_u_m: np.ndarray
     circle_v_m: np.ndarray
     circle_omega: float
+    target_t_s: np.ndarray
+    target_coeffs: np.ndarray
     hand_Kp: np.ndarray
     hand_Kd: np.ndarray
     brace_Kp: np.ndarray
@@ -263,6 +291,11 @@ class Problem:
     current_loop_gain_V_per_A: np.ndarray
     effort_limit_Nm: np.ndarray
     voltage_limit_V: np.ndarray
+    limit_avoidance: bool
+    limit_gain: np.ndarray
+    limit_lower: np.ndarray
+    limit_upper: np.ndarray
+    limit_margin: np.ndarray
     lift_off_continue: bool
     lift_off_gap_m: float
     estimator: bool
@@ -280,6 +313,7 @@ class Problem:
     max_step_s: float
     t_out: np.ndarray
     theta0: np.ndarray
+    current_from_command: np.ndarray
 
     @property
     def p(self) -> int:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import reprlib
 import tomllib
 import types
@@ -163,22 +164,76 @@ class Hand:
         check_axes(self.axes, "hand.axes")
 
 
+#: what a hand target may be (``target.kind``)
+TARGET_KINDS = ("circle", "waypoints", "csv")
+
+
 @dataclass(frozen=True)
 class Target:
-    """The circular hand target of Eq. 26-27.
+    """The hand target r_d(t) of Eq. 24: the paper's circle (Eq. 26-27) or a path through
+    points (beyond the paper; docs/assumptions.md, row 45).
 
     Attributes:
-        center_m: (y_c, z_c) planar or (x, y, z) spatial [m].
-        radius_m: circle radius [m].
-        period_s: time of one turn [s].
-        u, v: in-plane axes for a spatial circle (3,) [-]; planar: (y, z).
+        kind: ``circle`` (the default, Eq. 26-27), ``waypoints`` (``times_s`` and ``points_m``)
+            or ``csv`` (``file``). A path passes through each point at its time: a cubic spline
+            at rest at its first and last point (clamped, twice continuously differentiable),
+            held at the first point before its first time and at the last after its last.
+        center_m: (y_c, z_c) planar or (x, y, z) spatial [m] (circle).
+        radius_m: circle radius [m] (circle).
+        period_s: time of one turn [s] (circle).
+        u, v: in-plane axes for a spatial circle (3,) [-]; planar: (y, z) (circle).
+        times_s: the waypoints' times [s], increasing, the first >= 0 (waypoints).
+        points_m: the waypoints [m], one per time: (h, w) in the plane of a planar arm, (x, y,
+            z) for a spatial one (waypoints).
+        file: a CSV file with the header ``t_s,x_m,y_m,z_m`` (spatial arms) or ``t_s`` and the
+            two plane coordinates of a planar arm (``t_s,y_m,z_m`` for the paper's), one
+            waypoint per row; a path relative to the scenario file (csv).
     """
 
+    kind: Literal["circle", "waypoints", "csv"] = "circle"
     center_m: Vec = (0.9, 0.5)
     radius_m: float = 0.2
     period_s: float = 10.0
     u: Vec = (1.0, 0.0, 0.0)
     v: Vec = (0.0, 1.0, 0.0)
+    times_s: tuple[float, ...] = ()
+    points_m: tuple[tuple[float, ...], ...] = ()
+    file: str = ""
+
+    def __post_init__(self) -> None:
+        given = [name for name, value in (("times_s", self.times_s),
+                                          ("points_m", self.points_m), ("file", self.file))
+                 if value]
+        allowed = {"circle": (), "waypoints": ("times_s", "points_m"), "csv": ("file",)}
+        wrong = [name for name in given if name not in allowed[self.kind]]
+        if wrong:
+            used = {"times_s": "waypoints", "points_m": "waypoints", "file": "csv"}[wrong[0]]
+            raise ScenarioError(f"target.{wrong[0]}: only for kind = '{used}', but kind = "
+                                f"'{self.kind}'")
+        if self.kind == "csv" and not self.file:
+            raise ScenarioError("target.file: kind = 'csv' needs a CSV file of waypoints "
+                                "(t_s and the coordinates in m)")
+        if self.kind == "waypoints":
+            check_waypoints(self.times_s, [len(p) for p in self.points_m], "target")
+
+
+def check_waypoints(times: Sequence[float], sizes: Sequence[int], where: str) -> None:
+    """Waypoints of a path target: at least 2, increasing times from >= 0 s, one point of 2 or
+    3 coordinates per time, all of the same size; else one line naming ``where``'s field."""
+    if len(times) < 2:
+        raise ScenarioError(f"{where}.times_s: need at least 2 waypoints, got {len(times)}")
+    if len(sizes) != len(times):
+        raise ScenarioError(f"{where}.points_m: need one point per time ({len(times)}), got "
+                            f"{len(sizes)}")
+    if times[0] < 0:
+        raise ScenarioError(f"{where}.times_s: the first time must be >= 0 s, got {times[0]}")
+    for k in range(1, len(times)):
+        if not times[k] > times[k - 1]:
+            raise ScenarioError(f"{where}.times_s: times must increase, got {times[k]} s after "
+                                f"{times[k - 1]} s (waypoint {k})")
+    if any(s not in (2, 3) for s in sizes) or len(set(sizes)) > 1:
+        raise ScenarioError(f"{where}.points_m: every point needs 2 (planar) or 3 (spatial) "
+                            f"coordinates in m, the same for all; got sizes {sorted(set(sizes))}")
 
 
 @dataclass(frozen=True)
@@ -201,6 +256,11 @@ class Motor:
         current_loop_gain_V_per_A: 0 (the default): the paper's voltage-driven motors, v = K_v
             tau (Eq. 25). K_i > 0 [V/A]: current-controlled drives, v = K_v tau + K_m dq +
             K_i (tau / K_m - i), whose current follows tau / K_m within L / (R + K_i).
+        initial_current: the currents i(0) [A]: ``zero`` (the paper's start, i(0) = 0),
+            ``command`` (i(0) = K_m^-1 tau(0), the currents of the initial torque command: the
+            drive starts in electrical equilibrium) or ``auto`` (the default: ``command`` at the
+            joints with a current loop, K_i > 0, ``zero`` at the voltage-driven ones of Eq. 25;
+            docs/assumptions.md, row 47).
     """
 
     D: float | tuple[float, ...] = 2.9
@@ -216,6 +276,39 @@ class Motor:
     Kv: float | tuple[float, ...] | None = None
     voltage_limit_V: float | tuple[float, ...] | None = None
     current_loop_gain_V_per_A: float | tuple[float, ...] = 0.0
+    initial_current: Literal["auto", "zero", "command"] = "auto"
+
+
+@dataclass(frozen=True)
+class LimitAvoidance:
+    """Joint-limit avoidance in the null space of the task (beyond the paper; Eq. 24 extended,
+    docs/assumptions.md, row 46).
+
+    A posture torque -K_lim grad U(theta) of a smooth barrier U on the URDF position limits,
+    projected into the null space of the task (the hand's task axes, the brace points' position
+    terms and, when braced, B of Eq. 16): it moves the arm's self-motion away from its limits
+    without changing the hand's, the brace points' or the brace force's accelerations.
+
+    Attributes:
+        enabled: add the posture torque (off: the paper's controllers as they are).
+        gain: K_lim, the torque [N·m] (a force [N] at a prismatic joint) at a limit, > 0; a
+            number or one per joint.
+        margin: the band inside each limit where the barrier acts, as a fraction of the
+            joint's range, in (0, 0.5].
+    """
+
+    enabled: bool = False
+    gain: float | tuple[float, ...] = 20.0
+    margin: float = 0.1
+
+    def __post_init__(self) -> None:
+        gains = self.gain if isinstance(self.gain, tuple) else (self.gain,)
+        if not all(g > 0 for g in gains):
+            raise ScenarioError(f"limit_avoidance.gain: must be > 0 (N·m or N), got "
+                                f"{_shown(self.gain)}")
+        if not 0 < self.margin <= 0.5:
+            raise ScenarioError(f"limit_avoidance.margin: a fraction of the joint range in "
+                                f"(0, 0.5], got {self.margin}")
 
 
 @dataclass(frozen=True)
@@ -295,7 +388,8 @@ class Scenario:
         ik_seed_q_rad: the configuration [rad] whose nearest solution the inverse kinematics
             of a spatial arm takes; empty: the robot's SRDF ``default``, else q = 0 (clipped
             into the joint limits).
-        braces, hand, target, motor, numerics, estimator, placement: see their classes.
+        braces, hand, target, motor, numerics, estimator, placement, limit_avoidance: see
+            their classes.
     """
 
     name: str = "unnamed"
@@ -324,6 +418,7 @@ class Scenario:
     numerics: Numerics = field(default_factory=Numerics)
     estimator: Estimator = field(default_factory=Estimator)
     placement: Placement = field(default_factory=Placement)
+    limit_avoidance: LimitAvoidance = field(default_factory=LimitAvoidance)
 
     def __post_init__(self) -> None:
         if not self.duration_s > 0:
@@ -709,5 +804,19 @@ def load_scenario(spec: str, overrides: Sequence[str] | None = None) -> Scenario
     except ScenarioError as exc:
         raise ScenarioError(f"scenario: {path.name}: {exc}") from None
     data.setdefault("name", path.stem)
-    scenario = from_dict(data)
+    scenario = from_dict(resolve_target_file(data, path.parent))
     return scenario.with_overrides(overrides) if overrides else scenario
+
+
+def resolve_target_file(data: dict[str, Any], folder: Path) -> dict[str, Any]:
+    """Scenario data (as read from its file in ``folder``) with a relative ``target.file``
+    made absolute against that folder, so that a CSV path in a scenario is relative to the
+    scenario file, not to the working folder (an override's path stays relative to the working
+    folder). The one place that decides it: a resolution of every path field of a scenario
+    replaces this function."""
+    target = data.get("target")
+    if isinstance(target, dict) and isinstance(target.get("file"), str) and target["file"]:
+        given = Path(target["file"]).expanduser()
+        if not given.is_absolute():
+            target["file"] = os.path.normpath(Path(os.path.abspath(folder)) / given)
+    return data

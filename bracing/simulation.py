@@ -110,8 +110,8 @@ class Simulation:
 
     @property
     def target(self) -> Any:
-        """The hand target circle (Eq. 26-27)."""
-        return self.task.circle
+        """The hand target: the circle of Eq. 26-27 or a path (``target.kind``)."""
+        return self.task.target
 
     @property
     def surfaces(self) -> tuple[Any, ...]:

@@ -1,5 +1,6 @@
-"""The task of one run in world coordinates: the arm's plane, the hand target circle (Eq. 26-27),
-the hand and brace gains of Eq. 24 and the brace targets, built from a scenario and a robot.
+"""The task of one run in world coordinates: the arm's plane, the hand target (the circle of
+Eq. 26-27, or a path through waypoints given in the scenario or a CSV file), the hand and brace
+gains of Eq. 24 and the brace targets, built from a scenario and a robot.
 
 Planar arms: scenario positions are 2-D, (h, w) = the point's world coordinates along the plane's
 horizontal u and vertical v (:class:`PlaneFrame`); for the paper's arm (joints about x) they are
@@ -10,17 +11,19 @@ belongs to (the hand, a brace point), which does not change as the arm moves. Sp
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from bracing.constraint import PlaneSurface
-from bracing.control import CircleTarget
+from bracing.control import CircleTarget, HandTarget, PathTarget
 from bracing.errors import InvalidParameter, ScenarioError
 from bracing.model import RobotModel
-from bracing.scenario import Scenario
+from bracing.scenario import Scenario, check_waypoints
 
 _AXIS_NAMES = "xyz"
 
@@ -102,7 +105,7 @@ class Task:
 
     Attributes:
         plane: the arm's plane, or None for a spatial arm.
-        circle: the hand target (Eq. 26-27).
+        target: the hand target: the circle of Eq. 26-27 or a path (``target.kind``).
         hand_projection: S (3, 3) onto the hand's task directions [-] (the plane, or the
             selected world axes); the hand error e of Eq. 32 is |S (r - r_d)|.
         hand_axes: world axes of the task when they are world axes, e.g. (1, 2); else (0, 1, 2).
@@ -115,7 +118,7 @@ class Task:
     """
 
     plane: PlaneFrame | None
-    circle: CircleTarget
+    target: HandTarget
     hand_projection: np.ndarray
     hand_axes: tuple[int, ...]
     hand_Kp: np.ndarray
@@ -156,17 +159,7 @@ class Task:
             hand_axes = rows if rows is not None else (0, 1, 2)
         else:
             S, hand_axes = np.eye(3), (0, 1, 2)
-        # the circle of Eq. 26-27
-        center = geo.world_point(sc.target.center_m, "target.center_m", robot.hand_fid)
-        if plane is not None and len(sc.target.center_m) == 2:
-            u, v = plane.u, plane.v
-        else:
-            u, v = np.asarray(sc.target.u, float), np.asarray(sc.target.v, float)
-            if u.shape != (3,) or v.shape != (3,) or abs(u @ v) > 1e-9 or \
-                    abs(np.linalg.norm(u) - 1) > 1e-9 or abs(np.linalg.norm(v) - 1) > 1e-9:
-                raise ScenarioError("target.u, target.v: need two orthonormal 3-vectors")
-        circle = CircleTarget(tuple(center), sc.target.radius_m, sc.target.period_s,
-                              tuple(u), tuple(v))
+        target = hand_target(sc, robot, geo)
         # brace points (Eq. 2, 24, 28)
         surfaces = []
         for k, b in enumerate(sc.braces):
@@ -199,10 +192,98 @@ class Task:
         for name, val in (("kp", sc.hand.kp), ("kd", sc.hand.kd)):
             if not (math.isfinite(val) and val >= 0):
                 raise InvalidParameter(f"hand.{name}: must be >= 0, got {val}")
-        return cls(plane=plane, circle=circle, hand_projection=S, hand_axes=hand_axes,
+        return cls(plane=plane, target=target, hand_projection=S, hand_axes=hand_axes,
                    hand_Kp=sc.hand.kp * S, hand_Kd=sc.hand.kd * S, surfaces=tuple(surfaces),
                    brace_targets=targets, brace_Kp=kp, brace_Kd=kd,
                    fn_desired=np.array([b.fn_desired_N for b in sc.braces[:p]], dtype=float))
+
+
+    @property
+    def circle(self) -> HandTarget:
+        """The hand target under its earlier name (:attr:`target`; a path has ``center`` and
+        ``points`` too)."""
+        return self.target
+
+
+def hand_target(sc: Scenario, robot: RobotModel, geo: Geometry) -> HandTarget:
+    """The hand target of ``sc`` in the world: the circle of Eq. 26-27 (``kind = "circle"``) or
+    the clamped spline through the waypoints of ``target.times_s``/``points_m`` or of the CSV
+    file ``target.file`` (docs/assumptions.md, row 45)."""
+    tg = sc.target
+    if tg.kind == "circle":
+        center = geo.world_point(tg.center_m, "target.center_m", robot.hand_fid)
+        plane = geo.plane
+        if plane is not None and len(tg.center_m) == 2:
+            u, v = plane.u, plane.v
+        else:
+            u, v = np.asarray(tg.u, float), np.asarray(tg.v, float)
+            if u.shape != (3,) or v.shape != (3,) or abs(u @ v) > 1e-9 or \
+                    abs(np.linalg.norm(u) - 1) > 1e-9 or abs(np.linalg.norm(v) - 1) > 1e-9:
+                raise ScenarioError("target.u, target.v: need two orthonormal 3-vectors")
+        return CircleTarget(tuple(center), tg.radius_m, tg.period_s, tuple(u), tuple(v))
+    if tg.kind == "waypoints":
+        times, points, field_name = list(tg.times_s), [list(p) for p in tg.points_m], "points_m"
+    else:
+        times, points = read_waypoints_csv(Path(tg.file), geo.plane)
+        field_name = "file"
+    if geo.plane is None and any(len(p) != 3 for p in points):
+        raise ScenarioError(f"target.{field_name}: the robot is spatial; give 3 coordinates "
+                            "(x, y, z) in m per waypoint")
+    world = np.array([geo.world_point(p, f"target.{field_name}", robot.hand_fid)
+                      for p in points])
+    return PathTarget.through(times, world)
+
+
+def csv_header(plane: PlaneFrame | None) -> list[str]:
+    """The header of a waypoint CSV file (``target.file``): ``t_s,x_m,y_m,z_m`` for a spatial
+    arm, ``t_s`` and the plane's two coordinates for a planar one (``t_s,y_m,z_m`` for the
+    paper's arm; ``t_s,h_m,v_m`` for a plane that is not spanned by world axes)."""
+    if plane is None:
+        return ["t_s", "x_m", "y_m", "z_m"]
+    h, w = plane.axis_names
+    return ["t_s", f"{h}_m", f"{w}_m"]
+
+
+def read_waypoints_csv(path: Path, plane: PlaneFrame | None) -> tuple[list[float],
+                                                                     list[list[float]]]:
+    """(times [s], points [m]) of a waypoint CSV file: a header row (:func:`csv_header`), then
+    one waypoint per row; blank lines are skipped. Every problem is a one-line ScenarioError
+    naming ``target.file``, the file and the row."""
+    want = csv_header(plane)
+    where = f"target.file: {path}"
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError(f"target.file: no file '{path}' (a path relative to the scenario "
+                            "file)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{where}: cannot be read ({type(exc).__name__})") from None
+    rows = [(k, r) for k, r in enumerate(csv.reader(text.splitlines()), start=1)
+            if r and any(c.strip() for c in r)]
+    if not rows:
+        raise ScenarioError(f"{where}: empty; need the header {','.join(want)} and a row per "
+                            "waypoint")
+    line, header = rows[0]
+    header = [c.strip() for c in header]
+    if header != want:
+        raise ScenarioError(f"{where}: line {line}: the header must be {','.join(want)} for "
+                            f"this robot, got {','.join(header)}")
+    times, points = [], []
+    for line, row in rows[1:]:
+        try:
+            values = [float(c) for c in row]
+        except ValueError:
+            values = []
+        if len(values) != len(want) or not all(math.isfinite(v) for v in values):
+            raise ScenarioError(f"{where}: line {line}: need {len(want)} finite numbers "
+                                f"({','.join(want)}), got {','.join(row)[:80]}")
+        times.append(values[0])
+        points.append(values[1:])
+    try:
+        check_waypoints(times, [len(p) for p in points], "target")
+    except ScenarioError as exc:
+        raise ScenarioError(f"{where}: {str(exc).removeprefix('target.')}") from None
+    return times, points
 
 
 class Geometry:

@@ -84,6 +84,15 @@ Vec ClosedLoop::initial_state() const {
   return y;
 }
 
+void ClosedLoop::start_currents(Vec& y) {
+  bool any = false;
+  for (int j = 0; j < n; ++j) any = any || pb.current_from_command[j];
+  if (!any) return;
+  Vec f;
+  eval(0.0, y, f, nullptr, false);  // tau(0): the command does not depend on i
+  for (int j = 0; j < n; ++j) y[2 * n + j] = pb.current_from_command[j] ? tau_[j] / pb.Km[j] : 0.0;
+}
+
 namespace {
 
 [[noreturn]] void painleve(double a_min, double r_min, double t) {
@@ -144,7 +153,7 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
 
   // the controller (control set, its own payload)
   Vec3 rd, drd;
-  circle_target(pb, t, rd, drd);
+  hand_target(pb, t, rd, drd);                                                 // Eq. 26-27
   Vec& tau = tau_;
   if (!free_law) {
     const ForceRelation* rel = &rel_plant_;
@@ -155,9 +164,18 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
     Vec& p_vec = scratch_;
     hand_torque(pb, bt_, dtheta, rd, drd, p_vec);
     add_brace_torque(pb, bt_, kin_, control, b_, bdot_, p_vec);                // Eq. 24
+    if (pb.limit_avoidance) {                                                  // + N tau_U
+      null_space_rows(pb, bt_, kin_, control, control_scratch_.rows);
+      add_limit_torque(pb, y.head(n), ctrl.Minv, control_scratch_.rows, p_vec,
+                       control_scratch_);
+    }
     bracing_torque(pb, *rel, p_vec, tau, control_scratch_);                    // Eq. 23
   } else {
     hand_torque(pb, bt_, dtheta, rd, drd, tau);                                // Eq. 31
+    if (pb.limit_avoidance) {                                                  // + N tau_U
+      null_space_rows(pb, bt_, kin_, control, control_scratch_.rows);
+      add_limit_torque(pb, y.head(n), ctrl.Minv, control_scratch_.rows, tau, control_scratch_);
+    }
     if (pb.free_gravity_compensation) tau += gravity_torque(bt_, g_w, m_hat);
   }
   saturate_torque(pb, tau);
@@ -292,7 +310,7 @@ void ClosedLoop::sample_aux(double t, const Vec& y, const Vec& z, Aux& aux) {
   }
   aux.hand = hand_r_;
   Vec3 drd;
-  circle_target(pb, t, aux.hand_d, drd);
+  hand_target(pb, t, aux.hand_d, drd);
   aux.m_plant = pb.payload_in(interval, t);
   aux.m_hat = pb.estimator ? y[i_mhat] : aux.m_plant;
   aux.a_min = aux.r_min = 0.0;

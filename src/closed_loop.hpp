@@ -59,6 +59,9 @@ class ClosedLoop {
   int interval = 0;
 
   Vec initial_state() const;
+  //! The currents of y(0) (problem.py, "Initial state"): i_j(0) = tau_j(0) / K_m,j where
+  //! ``current_from_command``, tau(0) the command at y (one evaluation; none when no joint asks).
+  void start_currents(Vec& y);
   Vec q_of(const Vec& theta) const;
   void q_into(const Eigen::Ref<const Vec>& theta, Vec& q) const;
 

@@ -29,17 +29,20 @@ namespace bracing {
 namespace {
 
 // ------------------------------------------------------------------- the field table
-//! A size of a shape rule: 3, or one of the sizes of the module docstring of bracing/problem.py
-//! (n joints, p brace points, k payload schedule times, m placement payloads, N output times).
-enum class Dim { k3, n, p, k, m, N, none };
+//! A size of a shape rule: 3 or 4, or one of the sizes of the module docstring of
+//! bracing/problem.py (n joints, p brace points, k payload schedule times, m placement payloads,
+//! w path waypoints, N output times).
+enum class Dim { k3, k4, n, p, k, m, w, N, none };
 
 const char* dim_name(Dim d) {
   switch (d) {
     case Dim::k3: return "3";
+    case Dim::k4: return "4";
     case Dim::n: return "n";
     case Dim::p: return "p";
     case Dim::k: return "k";
     case Dim::m: return "m";
+    case Dim::w: return "w";
     case Dim::N: return "N";
     case Dim::none: break;
   }
@@ -61,7 +64,7 @@ struct Field {
 };
 
 //! Every field of bracing.problem.Problem, in its order. A size takes its value from the first
-//! array that has it (p from brace_fids, k from payload_schedule_t_s, m from
+//! array that has it (p from brace_fids, k from payload_schedule_t_s, w from target_t_s, m from
 //! placement_payload_kg, N from t_out) or from the integer that defines it (n); every later
 //! array must agree.
 const std::vector<Field>& fields() {
@@ -92,6 +95,8 @@ const std::vector<Field>& fields() {
       {"circle_u_m", {D::k3}, &Problem::circle_u_m},
       {"circle_v_m", {D::k3}, &Problem::circle_v_m},
       {"circle_omega", {}, &Problem::circle_omega},
+      {"target_t_s", {D::w}, &Problem::target_t_s},
+      {"target_coeffs", {D::w, D::k4, D::k3}, &Problem::target_coeffs},
       {"hand_Kp", {D::k3, D::k3}, &Problem::hand_Kp},
       {"hand_Kd", {D::k3, D::k3}, &Problem::hand_Kd},
       {"brace_Kp", {D::p, D::k3, D::k3}, &Problem::brace_Kp},
@@ -105,6 +110,11 @@ const std::vector<Field>& fields() {
       {"current_loop_gain_V_per_A", {D::n}, &Problem::current_loop_gain_V_per_A},
       {"effort_limit_Nm", {D::n}, &Problem::effort_limit_Nm},
       {"voltage_limit_V", {D::n}, &Problem::voltage_limit_V},
+      {"limit_avoidance", {}, &Problem::limit_avoidance},
+      {"limit_gain", {D::n}, &Problem::limit_gain},
+      {"limit_lower", {D::n}, &Problem::limit_lower},
+      {"limit_upper", {D::n}, &Problem::limit_upper},
+      {"limit_margin", {D::n}, &Problem::limit_margin},
       {"lift_off_continue", {}, &Problem::lift_off_continue},
       {"lift_off_gap_m", {}, &Problem::lift_off_gap_m},
       {"estimator", {}, &Problem::estimator},
@@ -122,6 +132,7 @@ const std::vector<Field>& fields() {
       {"max_step_s", {}, &Problem::max_step_s},
       {"t_out", {D::N}, &Problem::t_out},
       {"theta0", {D::n}, &Problem::theta0},
+      {"current_from_command", {D::n}, &Problem::current_from_command},
   };
   return table;
 }
@@ -129,13 +140,14 @@ const std::vector<Field>& fields() {
 // ------------------------------------------------------------------- reading one field
 //! The sizes known so far (-1: not yet).
 struct Sizes {
-  long n = -1, p = -1, k = -1, m = -1, N = -1;
+  long n = -1, p = -1, k = -1, m = -1, w = -1, N = -1;
   long& of(Dim d) {
     switch (d) {
       case Dim::n: return n;
       case Dim::p: return p;
       case Dim::k: return k;
       case Dim::m: return m;
+      case Dim::w: return w;
       default: return N;
     }
   }
@@ -152,6 +164,9 @@ std::string shape_text(const std::vector<std::string>& dims) {
 template <class T>
 using Array = nb::ndarray<const T, nb::c_contig, nb::device::cpu>;
 
+//! The fixed size of a shape rule's entry (3 or 4), 0 for a size of the problem.
+long fixed(Dim d) { return d == Dim::k3 ? 3 : d == Dim::k4 ? 4 : 0; }
+
 //! The C-contiguous array of ``field`` with the field's shape: a known size must match, a new
 //! one is learnt; a one-line error otherwise.
 template <class T>
@@ -162,21 +177,21 @@ Array<T> array(nb::handle value, const Field& field, Sizes& sizes) {
   const std::vector<Dim>& rule = field.shape;
   bool ok = out.ndim() == rule.size();
   for (std::size_t k = 0; ok && k < rule.size(); ++k) {
-    const long want = rule[k] == Dim::k3 ? 3 : sizes.of(rule[k]);
+    const long want = fixed(rule[k]) ? fixed(rule[k]) : sizes.of(rule[k]);
     ok = want < 0 || static_cast<long>(out.shape(k)) == want;
   }
   if (!ok) {
     std::vector<std::string> got, expected;
     for (std::size_t k = 0; k < out.ndim(); ++k) got.push_back(std::to_string(out.shape(k)));
     for (const Dim d : rule) {
-      const long want = d == Dim::k3 ? 3 : sizes.of(d);
+      const long want = fixed(d) ? fixed(d) : sizes.of(d);
       expected.push_back(want < 0 ? dim_name(d) : std::to_string(want));
     }
     fail(std::string("problem.") + field.name + ": shape " + shape_text(got) + ", expected " +
          shape_text(expected));
   }
   for (std::size_t k = 0; k < rule.size(); ++k)
-    if (rule[k] != Dim::k3 && sizes.of(rule[k]) < 0)
+    if (!fixed(rule[k]) && sizes.of(rule[k]) < 0)
       sizes.of(rule[k]) = static_cast<long>(out.shape(k));
   return out;
 }

@@ -70,6 +70,26 @@ void Problem::finish() {
     if (!(estimate_max_kg >= 0.0)) fail("problem.estimate_max_kg: must be >= 0 kg");
     if (!std::isfinite(estimate_initial_kg)) fail("problem.estimate_initial_kg: must be finite");
   }
+  // the path target (bracing/problem.py, "Hand target")
+  path = target_t_s.size() > 0;
+  require_finite(target_t_s, "target_t_s");
+  if (path && target_t_s.size() < 2) fail("problem.target_t_s: need at least 2 waypoints");
+  for (Eigen::Index k = 1; k < target_t_s.size(); ++k)
+    if (!(target_t_s[k] > target_t_s[k - 1])) fail("problem.target_t_s: times must increase");
+  for (const auto& piece : target_coeffs)
+    for (const Vec3& c : piece)
+      if (!c.allFinite()) fail("problem.target_coeffs: must be finite");
+  // the joint-limit avoidance (bracing/problem.py, "Controller")
+  if (limit_avoidance) {
+    for (int j = 0; j < n; ++j) {
+      const double k = limit_gain[j];
+      if (!(k >= 0.0) || !std::isfinite(k))
+        fail("problem.limit_gain: must be finite and >= 0 (N m or N)");
+      const bool finite = std::isfinite(limit_lower[j]) && std::isfinite(limit_upper[j]);
+      if (k > 0.0 && finite && !(limit_margin[j] > 0.0 && std::isfinite(limit_margin[j])))
+        fail("problem.limit_margin: must be finite and > 0 where a joint has limits and a gain");
+    }
+  }
   unit_normals.resize(p);
   P.resize(p);
   online_slot.assign(p, -1);

@@ -43,6 +43,8 @@ struct Problem {
   double painleve_ratio = 1e-3;        //!< [-]
   Vec3 circle_center_m, circle_u_m, circle_v_m;  //!< c, rho u, rho v of Eq. 26-27 [m]
   double circle_omega = 0.0;           //!< w [rad/s]
+  Vec target_t_s;                      //!< (w,) a path target's waypoint times [s]; empty: circle
+  std::vector<std::vector<Vec3>> target_coeffs;  //!< (w, 4) c0..c3 per piece [m, m/s, m/s^2, m/s^3]
   Mat3 hand_Kp, hand_Kd;               //!< [N/m], [N s/m] with the task-axis selection
   std::vector<Mat3> brace_Kp, brace_Kd;  //!< (p,) [N/m], [N s/m] with the projections
   std::vector<Vec3> brace_target_m;    //!< (p,) b_k (initial b_k when online) [m]
@@ -54,6 +56,10 @@ struct Problem {
   Vec current_loop_gain_V_per_A;       //!< (n,) K_i of a current-controlled drive [V/A]; 0: Eq. 25
   Vec effort_limit_Nm;                 //!< (n,) [N m] (inf: none)
   Vec voltage_limit_V;                 //!< (n,) [V] (inf: none)
+  bool limit_avoidance = false;        //!< the null-space posture torque of the joint limits
+  Vec limit_gain;                      //!< (n,) K_j [N m or N] (0: none)
+  Vec limit_lower, limit_upper;        //!< (n,) [rad or m] (inf: none)
+  Vec limit_margin;                    //!< (n,) delta_j [rad or m]
   bool lift_off_continue = false;      //!< a lift-off does not stop the run
   double lift_off_gap_m = 0.001;       //!< release height of a lifted point [m]
   bool estimator = false;              //!< the controller estimates the payload
@@ -70,6 +76,7 @@ struct Problem {
   double max_step_s = 0.02;            //!< largest step [s]
   Vec t_out;                           //!< (N,) output times [s], t_out[0] = 0
   Vec theta0;                          //!< (n,) initial joint angles [rad]
+  std::vector<char> current_from_command;  //!< (n,) i_j(0) = tau_j(0) / K_m,j, else 0
 
   // derived by finish()
   int p = 0;                           //!< brace points (len(brace_fids))
@@ -78,6 +85,7 @@ struct Problem {
   Vec P;                               //!< (p,) 1/|n_k|
   std::vector<int> online_slot;        //!< (p,) index among the online braces, -1 when fixed
   int n_online = 0;                    //!< online braces
+  bool path = false;                   //!< the hand target is a path (target_t_s not empty)
 
   //! Checks what the shapes cannot (ranges, monotone times) and fills the derived fields.
   //! Throws std::invalid_argument with a one-line message naming the field.

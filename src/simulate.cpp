@@ -160,6 +160,7 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
   double last_progress = 0.0;
   try {
     loop.interval = pb.schedule_interval(0.5 * (bounds[0] + bounds[1]));
+    loop.start_currents(y);
     {
       Vec f;
       Aux aux;

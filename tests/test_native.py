@@ -117,11 +117,12 @@ def test_the_binding_reads_every_problem_field_and_no_other_key() -> None:
 @pytest.mark.parametrize("name", ["fig4_braced", "fig4_free", "planar6r_two_braces",
                                   "pickup_online", "ur5_table_braced"])
 def test_the_binding_shape_rules_hold_for_real_problems(name: str) -> None:
-    """Each row's shape rule (n, p, k, m, N, 3) is the shape Problem.to_native() gives, with the
+    """Each row's shape rule (n, p, k, m, w, N, 3, 4) is the shape Problem.to_native() gives, with the
     sizes of the module docstring of bracing.problem."""
     _, pb = _build(name, "duration_s=0.1")
     sizes = {"n": pb.n, "p": pb.p, "k": len(pb.payload_schedule_t_s),
-             "m": len(pb.placement_payload_kg), "N": len(pb.t_out), "3": 3}
+             "m": len(pb.placement_payload_kg), "w": len(pb.target_t_s), "N": len(pb.t_out),
+             "3": 3, "4": 4}
     d = pb.to_native()
     for key, rule in native.problem_fields():
         value = d[key]
@@ -355,7 +356,7 @@ REL = {"theta": 1e-6, "dtheta": 1e-5, "i": 1e-5, "v": 3e-5, "fn": 3e-5, "hand": 
 
 
 def _compare(s: Samples, r: SimulationResult, upto: int | None = None,
-             rel: dict[str, float] | None = None) -> None:
+             rel: dict[str, float] | None = None, loss_rel: float = 1e-6) -> None:
     assert len(s.t) == len(r.t)
     N = len(s.t) if upto is None else upto
     pairs = {"theta": r.q, "dtheta": r.dq, "i": r.i, "v": r.v, "fn": r.fn, "hand": r.hand,
@@ -371,7 +372,7 @@ def _compare(s: Samples, r: SimulationResult, upto: int | None = None,
         assert err <= tol * scale, f"{name}: {err:.3e} > {tol:.0e} * {scale:.3e}"
     # E(T) and every energy term at the end, to 1e-6 relative (issue 8)
     for k in range(r.losses.shape[1] - 1):      # the normal-force work is ~1e-11 J in both
-        assert s.losses[N - 1, k] == pytest.approx(r.losses[N - 1, k], rel=1e-6, abs=1e-9)
+        assert s.losses[N - 1, k] == pytest.approx(r.losses[N - 1, k], rel=loss_rel, abs=1e-9)
     assert s.energy_in[N - 1].sum() == pytest.approx(r.energy_in[N - 1].sum(), rel=1e-6)
     if not np.all(np.isnan(s.constraint)):
         assert np.nanmax(np.abs(s.constraint)) <= 1e-9      # residual of Eq. 2 [m]
@@ -419,10 +420,18 @@ def test_runs_equal_the_python_engines(args: tuple[str, ...]) -> None:
     assert s.stop_reason is None and r.stop_reason is None
     # pickup_online: the observer (K_O = 50 1/s) and the current loop (L / (R + K_i) = 5 ms)
     # make the rates faster, and the brace target's speed limit puts a kink in them while the
-    # elbow slides (10.5-11 s): measured dq 2.1e-5, i 3.2e-5, v 3.6e-5, a joint's E_j 4.7e-6 of
-    # their scales; E(T) 2.3e-7
-    _compare(s, r, rel={"dtheta": 5e-5, "i": 1e-4, "v": 1e-4, "energy_in": 1e-5}
-             if args[0] == "pickup_online" else None)
+    # elbow slides (10.5-11 s): measured dq 3.2e-5, i 3.6e-5, a joint's E_j 6.2e-6 of their
+    # scales; E(T) 2.3e-7. Its v differs by 0.04 V at 10.69 s (as before its 48 V supply, when
+    # the scale of v was the 862 V of its start, 1e-4 of it 0.086 V): 8.6e-4 of today's 48 V;
+    # the clip at 48 V in the first 0.13 s puts kinks in v that the native samples interpolate
+    # across (cubic Hermite between step ends): v 1.2e-3, f_n 4.1e-5 there (3.3e-6 after 0.2 s),
+    # and the viscous loss of that start (8.99 J at the end) 1.02e-6
+    pickup = args[0] == "pickup_online"
+    _compare(s, r, rel={"dtheta": 5e-5, "i": 1e-4, "v": 2e-3, "fn": 1e-4, "energy_in": 1e-5}
+             if pickup else None, loss_rel=2e-6 if pickup else 1e-6)
+    if args[0] == "pickup_online":
+        late = s.t > 0.2
+        assert np.abs(s.fn[late] - r.fn[late]).max() <= 3e-5 * np.abs(r.fn).max()
     if pb.estimator:
         assert np.abs(s.payload_est_kg - r.payload_est_kg).max() < 1e-5
 

@@ -145,6 +145,13 @@ def strict_json(value: Any) -> Any:
     return value
 
 
+def voltage_line(summary: dict[str, Any]) -> str:
+    """The peak |v| of each joint beside its limit: ``[23.1, 9.7] V (limits ±48, ±48 V)``."""
+    peaks = ", ".join(f"{v:.4g}" for v in summary["max_abs_voltage_V"])
+    limits = ", ".join("none" if v is None else f"±{v:.4g}" for v in summary["voltage_limit_V"])
+    return f"[{peaks}] V (limits {limits} V)"
+
+
 def run(args: argparse.Namespace) -> int:
     from bracing import outputs
     from bracing.errors import InvalidParameter
@@ -176,6 +183,8 @@ def run(args: argparse.Namespace) -> int:
                 "mean_fn_N", "max_constraint_violation_m", "sim_time_s", "wall_time_s")
         for k in keys:
             print(f"{k:28s} {summary[k]}")
+        if summary.get("voltage_limit_V"):   # the peak |v| beside the drives' limit
+            print(f"{'max_abs_voltage_V':28s} {voltage_line(summary)}")
         if args.out is not None:
             print(f"{'written':28s} {args.out}")
     if result.stop_reason:

@@ -59,6 +59,9 @@ class ReplayRun:
         target_center: centre of the target circle in the world [m], shape (3,).
         target_radius_m: radius of the target circle [m].
         target_normal: unit normal of the circle's plane, shape (3,).
+        target_path: the reference r_d(t) of a target that is not a circle (waypoints, a CSV
+            file) at the sample times [m], shape (N, 3), drawn instead of the circle; None for a
+            circle.
         mode: ``"braced"``, ``"free"`` or ``""`` (unknown).
         brace_offsets_m: per brace, the brace point in its frame [m], shape (3,); default: the
             frame origins (empty tuple).
@@ -82,9 +85,17 @@ class ReplayRun:
     brace_offsets_m: tuple[np.ndarray, ...] = ()
     hand_point_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     locked_joints: tuple[str, ...] = ()
+    target_path: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         put = object.__setattr__
+        if self.target_path is not None:
+            path = np.asarray(self.target_path, dtype=float)
+            if path.ndim != 2 or path.shape[1] != 3 or len(path) == 0 or \
+                    not np.all(np.isfinite(path)):
+                raise InvalidParameter(f"target_path: run '{self.label}' needs finite points "
+                                       f"of shape (M, 3), got {np.shape(self.target_path)}")
+            put(self, "target_path", path)
         put(self, "hand_point_m", _vec(self.hand_point_m, 3, "hand_point_m"))
         put(self, "locked_joints", tuple(str(j) for j in self.locked_joints))
         t = np.asarray(self.t, dtype=float).reshape(-1)
@@ -214,6 +225,10 @@ class ReplayRun:
             center = np.array([0.0, center[0], center[1]])
         elif "normal" in get("target"):
             normal = numbers("target.normal", get("target.normal"), (3,))
+        radius = float(numbers("target.radius_m", get("target.radius_m"), (1,))[0])
+        drawn = _reference_path(get("target"), cols, ts_path)
+        if drawn is not None:
+            center, radius = 0.5 * (drawn.min(axis=0) + drawn.max(axis=0)), 0.0
         name, mode = str(get("name")), str(sc.get("mode", ""))
         try:
             return cls(
@@ -228,16 +243,30 @@ class ReplayRun:
                 surfaces=tuple(surfaces),
                 hand_frame=str(get("hand_frame")),
                 target_center=center,
-                target_radius_m=float(numbers("target.radius_m", get("target.radius_m"), (1,))[0]),
+                target_radius_m=radius,
                 target_normal=normal,
                 mode=mode,
                 brace_offsets_m=tuple(offsets),
                 hand_point_m=numbers("hand.point_m", (sc.get("hand") or {}).get(
                     "point_m", (0.0, 0.0, 0.0)), (3,)),
                 locked_joints=tuple(sc.get("locked_joints") or ()),
+                target_path=drawn,
             )
         except InvalidParameter as exc:
             raise ReplayError(f"replay: {folder}: {exc}") from None
+
+
+def _reference_path(target: Any, cols: dict[str, np.ndarray], ts_path: Path
+                    ) -> np.ndarray | None:
+    """The reference r_d(t) (N, 3) [m] of a target that is not a circle (``target.kind``
+    waypoints or csv), from the time series' hand_x_d, hand_y_d, hand_z_d; None for a circle."""
+    if not isinstance(target, dict) or target.get("kind", "circle") == "circle":
+        return None
+    missing = [c for c in ("hand_x_d", "hand_y_d", "hand_z_d") if c not in cols]
+    if missing:
+        raise ReplayError(f"replay: {ts_path} has no column '{missing[0]}' (the reference of "
+                          "a path target)")
+    return np.stack([cols["hand_x_d"], cols["hand_y_d"], cols["hand_z_d"]], axis=1)
 
 
 def _count_columns(cols: dict[str, np.ndarray], prefix: str) -> int:

@@ -119,8 +119,7 @@ def _layout(runs: Sequence[ReplayRun], frames: Sequence[ReplayFrames]) -> _Layou
     clouds = []
     for r, f in zip(runs, frames, strict=True):
         label = _label_center(r, f)
-        clouds.append(np.vstack([f.points, f.hand, _circle(r.target_center, r.target_normal,
-                                                           r.target_radius_m, 16),
+        clouds.append(np.vstack([f.points, f.hand, _target_points(r, 16),
                                  label + 0.31 * side + [0, 0, 0.1], label - 0.31 * side]))
     offsets, edge = [], 0.0
     for i, cloud in enumerate(clouds):
@@ -303,9 +302,18 @@ def _draw_braces(vis: meshcat.Visualizer, anim: _Animation, run: ReplayRun, fr: 
             anim.track(node[part].path.lower(), prop, "vector3", values)
 
 
+def _target_points(run: ReplayRun, n: int = 96) -> np.ndarray:
+    """The drawn target [m]: ``n`` points of the circle, or the path of the reference (a
+    target that is not a circle), shape (M, 3)."""
+    if run.target_path is not None:
+        return run.target_path
+    return _circle(run.target_center, run.target_normal, run.target_radius_m, n)
+
+
 def _label_center(run: ReplayRun, fr: ReplayFrames) -> np.ndarray:
-    """Where a run's label goes [m]: 0.2 m over the highest point of its arm and circle."""
-    ring_top = run.target_center[2] + run.target_radius_m
+    """Where a run's label goes [m]: 0.2 m over the highest point of its arm and target."""
+    ring_top = (float(run.target_path[:, 2].max()) if run.target_path is not None
+                else run.target_center[2] + run.target_radius_m)
     mid = fr.points.mean(axis=0)
     return np.array([mid[0], mid[1], max(float(fr.points[:, 2].max()), ring_top) + 0.2])
 
@@ -325,9 +333,10 @@ def _draw_static(vis: meshcat.Visualizer, run: ReplayRun, fr: ReplayFrames, root
         surface = vis[f"{root}/surface_{j}"]
         surface.set_object(mg.Box(size), _material(0x8D6E63, 0.6))
         surface.set_transform(_pose(np.stack([u, w, normal], axis=1), center))
-    ring = _circle(run.target_center, run.target_normal, run.target_radius_m)
-    vis[f"{root}/target"].set_object(mg.LineLoop(mg.PointsGeometry(ring.T.astype(np.float32)),
-                                                 mg.LineBasicMaterial(color=0x27AE60)))
+    ring = _target_points(run)
+    line = mg.Line if run.target_path is not None else mg.LineLoop   # a path is not closed
+    vis[f"{root}/target"].set_object(line(mg.PointsGeometry(ring.T.astype(np.float32)),
+                                          mg.LineBasicMaterial(color=0x27AE60)))
     z = layout.view  # the label faces the camera, its local y up
     y = np.array([0.0, 0.0, 1.0]) - z[2] * z
     y = y / np.linalg.norm(y) if np.linalg.norm(y) > 1e-6 else np.cross(z, layout.side)

@@ -3,10 +3,13 @@ solve (its docstring states every equation). Arrays are copies: the problem owns
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
+from bracing.control import CircleTarget, PathTarget
 from bracing.problem import Problem
-from bracing.stages.checks import current_gain
+from bracing.stages.checks import current_gain, limit_avoidance
 from bracing.stages.setup import RunSetup
 from bracing.stages.tables import placement_tables
 
@@ -26,7 +29,7 @@ def assemble_problem(setup: RunSetup) -> Problem:
                                   setup.constraint)
     n, p = robot.n, robot.p
     times, masses = payload_schedule(setup)
-    est, circle, num = sc.estimator, task.circle, sc.numerics
+    est, target, num = sc.estimator, task.target, sc.numerics
     n_out = round(sc.duration_s / sc.output_dt_s)
     payload_grid, table = placement_tables(setup)
     return Problem(
@@ -41,8 +44,7 @@ def assemble_problem(setup: RunSetup) -> Problem:
         friction_K=cons.K.copy(), slip_width_mps=float(num.slip_width_mps),
         baumgarte_alpha=float(num.baumgarte_alpha),
         baumgarte_beta=float(num.baumgarte_beta), painleve_ratio=float(num.painleve_ratio),
-        circle_center_m=circle.center.copy(), circle_u_m=circle.rho_u.copy(),
-        circle_v_m=circle.rho_v.copy(), circle_omega=float(circle.omega),
+        **target_fields(target),
         hand_Kp=task.hand_Kp.copy(), hand_Kd=task.hand_Kd.copy(),
         brace_Kp=task.brace_Kp[:p].copy(), brace_Kd=task.brace_Kd[:p].copy(),
         brace_target_m=task.brace_targets[:p].copy(),
@@ -52,6 +54,7 @@ def assemble_problem(setup: RunSetup) -> Problem:
         saturate=sc.limits == "saturate", effort_limit_Nm=robot.effort_limits(),
         current_loop_gain_V_per_A=current_gain(sc, n),
         voltage_limit_V=setup.voltage_limit.copy(),
+        **limit_fields(setup),
         lift_off_continue=sc.lift_off == "continue", lift_off_gap_m=float(sc.lift_off_gap_m),
         estimator=bool(est.enabled), observer_gain_per_s=float(est.observer_gain_per_s),
         estimate_time_constant_s=float(est.time_constant_s),
@@ -63,4 +66,41 @@ def assemble_problem(setup: RunSetup) -> Problem:
         placement_speed_mps=float(sc.placement.speed_mps),
         rtol=float(num.rtol), atol=float(num.atol), max_step_s=float(num.max_step_s),
         t_out=np.linspace(0.0, n_out * sc.output_dt_s, n_out + 1),
-        theta0=np.asarray(setup.q0, dtype=float).copy())
+        theta0=np.asarray(setup.q0, dtype=float).copy(),
+        current_from_command=initial_current_rule(setup))
+
+
+def target_fields(target: CircleTarget | PathTarget) -> dict[str, Any]:
+    """The Problem fields of the hand target: the circle of Eq. 26-27 (no path pieces), or a
+    path's spline pieces (the circle's fields then unused: the first waypoint, no radius)."""
+    if isinstance(target, CircleTarget):
+        return dict(circle_center_m=target.center.copy(), circle_u_m=target.rho_u.copy(),
+                    circle_v_m=target.rho_v.copy(), circle_omega=float(target.omega),
+                    target_t_s=np.zeros(0), target_coeffs=np.zeros((0, 4, 3)))
+    return dict(circle_center_m=target.coeffs[0, 0].copy(), circle_u_m=np.zeros(3),
+                circle_v_m=np.zeros(3), circle_omega=0.0,
+                target_t_s=np.array(target.times_s, dtype=float),
+                target_coeffs=target.coeffs.copy())
+
+
+def limit_fields(setup: RunSetup) -> dict[str, Any]:
+    """The Problem fields of the joint-limit avoidance (``[limit_avoidance]``): the URDF's
+    position limits, K_j and the band delta_j = margin x range."""
+    robot, n = setup.robot, setup.robot.n
+    lower, upper = (np.asarray(x, dtype=float).copy() for x in robot.position_limits())
+    on = setup.scenario.limit_avoidance.enabled
+    gain = limit_avoidance(setup.scenario, n) if on else np.zeros(n)
+    finite = np.isfinite(lower) & np.isfinite(upper)
+    span = np.where(finite, upper - lower, 0.0)
+    margin = np.where(finite, setup.scenario.limit_avoidance.margin * span, 0.0)
+    return dict(limit_avoidance=bool(on), limit_gain=np.where(finite, gain, 0.0),
+                limit_lower=lower, limit_upper=upper, limit_margin=margin)
+
+
+def initial_current_rule(setup: RunSetup) -> np.ndarray:
+    """Where i(0) = K_m^-1 tau(0) (n,) (``motor.initial_current``): everywhere (``command``),
+    nowhere (``zero``, the paper's i(0) = 0) or at the current-controlled joints (``auto``)."""
+    rule, n = setup.scenario.motor.initial_current, setup.robot.n
+    if rule == "auto":
+        return current_gain(setup.scenario, n) > 0
+    return np.full(n, rule == "command")

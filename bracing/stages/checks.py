@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from bracing.control import CircleTarget
 from bracing.errors import ScenarioError, SingularBrace, UnreachableError
 from bracing.ik import chain_reach
 from bracing.model import LWA, ParsedRobot, RobotModel
@@ -26,6 +27,7 @@ def check_joint_lists(sc: Scenario, robot: ParsedRobot | RobotModel) -> None:
     """Every per-joint list of the scenario has one value per joint of the robot; else one error
     that names them all (a scenario written for another arm, run with ``--robot``)."""
     fields = [(f"motor.{f.name}", getattr(sc.motor, f.name)) for f in dataclasses.fields(sc.motor)]
+    fields += [("limit_avoidance.gain", sc.limit_avoidance.gain)]
     fields += [("ik_seed_q_rad", sc.ik_seed_q_rad), ("initial_q_rad", sc.initial_q_rad)]
     wrong = [(name, v) for name, v in fields
              if isinstance(v, (tuple, list)) and len(v) not in (0, robot.n)]
@@ -70,6 +72,12 @@ def current_gain(sc: Scenario, n: int) -> np.ndarray:
     """The current loop's gain (n,) [V/A] (0: the voltage law of Eq. 25)."""
     return per_joint(sc.motor.current_loop_gain_V_per_A, n, "motor.current_loop_gain_V_per_A",
                      ">= 0 V/A", lambda a: a >= 0)
+
+
+def limit_avoidance(sc: Scenario, n: int) -> np.ndarray:
+    """K_j (n,) [N·m or N] of the joint-limit avoidance (``limit_avoidance.gain``)."""
+    return per_joint(sc.limit_avoidance.gain, n, "limit_avoidance.gain", "> 0 (N·m or N)",
+                     lambda a: a > 0)
 
 
 def check_online(sc: Scenario, robot: RobotModel) -> None:
@@ -141,9 +149,10 @@ def _ancestors(model: pin.Model, joint: int) -> list[int]:
 
 
 def check_reach(robot: RobotModel, task: Task, geometry: Geometry, braced: bool) -> None:
-    """Refuse a target circle whose far side the hand cannot reach: from the last brace
-    point on the hand's chain (at its target), or from the first joint of a free arm."""
-    circle, model = task.circle, robot.model
+    """Refuse a target circle whose far side the hand cannot reach (a path: a point of it),
+    from the last brace point on the hand's chain (at its target), or from the first joint of
+    a free arm."""
+    circle, model = task.target, robot.model
     start_fid, start = None, None
     if braced:
         hand_chain = set(_ancestors(model, model.frames[robot.hand_fid].parentJoint))
@@ -163,8 +172,15 @@ def check_reach(robot: RobotModel, task: Task, geometry: Geometry, braced: bool)
         label = robot.brace_specs[robot.brace_fids.index(start_fid)].label
         where = f"brace point '{label}' at {geometry.shown(start)}"
     reach = chain_reach(robot, start_fid, robot.hand_fid)
-    far = float(np.max(np.linalg.norm(circle.points() - start, axis=1)))
-    if far > reach + 1e-9:
+    points = circle.points()
+    dist = np.linalg.norm(points - start, axis=1)
+    far = float(np.max(dist))
+    if far > reach + 1e-9 and isinstance(circle, CircleTarget):
         raise UnreachableError(
             f"target: the circle (radius {circle.radius_m:g} m) is out of reach: its far "
             f"side is {far:.3f} m from {where}, the links to the hand reach {reach:.3f} m")
+    if far > reach + 1e-9:
+        worst = geometry.shown(points[int(np.argmax(dist))])
+        raise UnreachableError(
+            f"target: the path is out of reach: its point {worst} is {far:.3f} m from "
+            f"{where}, the links to the hand reach {reach:.3f} m")

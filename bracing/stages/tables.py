@@ -73,7 +73,7 @@ def targets_from_map(setup: RunSetup, k: int, path: Path) -> tuple[np.ndarray, n
         raise ScenarioError(f"braces[{k}].map: an optimal-brace map holds y_d2 along the "
                             "floor of a planar arm; give online_targets for a spatial arm")
     bmap = BraceMap.load(path)
-    center_h = float(plane.to_plane(task.circle.center)[0])
+    center_h = float(plane.to_plane(task.target.center)[0])
     height = float(plane.to_plane(task.brace_targets[k])[1])
     fid = setup.robot.brace_fids[k]
     payloads = np.asarray(bmap.payloads_kg, dtype=float)
