@@ -217,6 +217,16 @@ class Target:
             check_waypoints(self.times_s, [len(p) for p in self.points_m], "target")
 
 
+def require_circle(sc: Scenario, command: str) -> None:
+    """Refuse, in one line, a scenario whose target is not a circle in a study that moves the
+    circle's centre (``bracing sweep``, ``bracing brace-map``): its centre would be ignored."""
+    if sc.target.kind != "circle":
+        raise ScenarioError(
+            f"target.kind: {command} varies the centre of the target circle (Eq. 26-27), but "
+            f"scenario {sc.name} has a '{sc.target.kind}' target; use `bracing optimize "
+            f"SCENARIO --vary KEY=LO:HI`, which varies any scenario field")
+
+
 def check_waypoints(times: Sequence[float], sizes: Sequence[int], where: str) -> None:
     """Waypoints of a path target: at least 2, increasing times from >= 0 s, one point of 2 or
     3 coordinates per time, all of the same size; else one line naming ``where``'s field."""

@@ -22,7 +22,7 @@ from bracing.engines import check_engine
 from bracing.errors import BracingError, SingularBrace, UnreachableError
 from bracing.evaluate import PointOutcome, Status, build, evaluate, pre_run_status
 from bracing.metrics import energy_between, hand_error
-from bracing.scenario import Scenario, load_scenario
+from bracing.scenario import Scenario, load_scenario, require_circle
 from bracing.simulation import Simulation
 from bracing.sweep.errors import SweepError
 from bracing.sweep.points import SweepPoint
@@ -55,6 +55,7 @@ def check_sweep_inputs(point: SweepPoint, scenario: str = "fig16_base",
     """
     check_engine(engine)
     base = load_scenario(scenario, list(overrides))
+    require_circle(base, "the sweep")
     if not base.braces:
         raise SweepError(
             f"sweep: scenario {base.name} has no brace; the sweep varies the position y_d2 of "

@@ -27,6 +27,7 @@ from bracing.optimize.evaluate import DEFAULT_ENGINE
 from bracing.optimize.objective import ENERGY_KEY, TRACKING_KEY, Objective
 from bracing.optimize.search import SearchSettings, minimize
 from bracing.optimize.variables import Variable, check_variables
+from bracing.scenario import load_scenario, require_circle
 from bracing.sweep.executors import Executor
 
 __all__ = ["COLUMNS", "DEFAULT_CENTERS_Y_M", "DEFAULT_CENTER_Z_M", "DEFAULT_PAYLOADS_KG",
@@ -137,6 +138,7 @@ def compute_map(*, scenario: str = DEFAULT_SCENARIO,
     var = Variable(YD2_KEYS, *(float(b) for b in yd2_range_m))
     cells = [MapCell(y, zc, m) for y in ys for m in ms]
     check_variables([var], scenario, [*overrides, *cells[0].overrides()])
+    require_circle(load_scenario(scenario, list(overrides)), "brace-map")
     extra = {"scenario": scenario, "overrides": tuple(overrides), "engine": engine,
              "yd2_range_m": (var.lo, var.hi), "scan": scan, "max_evaluations": max_evaluations}
     rows: dict[str, dict[str, Any]] = {}
