@@ -117,8 +117,8 @@ def test_the_binding_reads_every_problem_field_and_no_other_key() -> None:
 @pytest.mark.parametrize("name", ["fig4_braced", "fig4_free", "planar6r_two_braces",
                                   "pickup_online", "ur5_table_braced"])
 def test_the_binding_shape_rules_hold_for_real_problems(name: str) -> None:
-    """Each row's shape rule (n, p, k, m, w, N, 3, 4) is the shape Problem.to_native() gives, with the
-    sizes of the module docstring of bracing.problem."""
+    """Each row's shape rule (n, p, k, m, w, N, 3, 4) is the shape Problem.to_native() gives,
+    with the sizes of the module docstring of bracing.problem."""
     _, pb = _build(name, "duration_s=0.1")
     sizes = {"n": pb.n, "p": pb.p, "k": len(pb.payload_schedule_t_s),
              "m": len(pb.placement_payload_kg), "w": len(pb.target_t_s), "N": len(pb.t_out),
