@@ -219,7 +219,7 @@ class Problem:
         baumgarte_alpha, baumgarte_beta: constraint stabilisation [1/s].
         painleve_ratio: stop threshold (see Painlevé) [-].
         circle_center_m, circle_u_m, circle_v_m: (3,) c, rho u, rho v of Eq. 26-27 [m].
-        circle_omega: w [rad/s].
+        circle_omega: w [rad/s] (the circle's fields are unused with a path target).
         target_t_s: (w,) the path target's waypoint times [s] (w = 0: the circle).
         target_coeffs: (w, 4, 3) its spline pieces (c0 [m], c1 [m/s], c2 [m/s^2], c3 [m/s^3]).
         hand_Kp, hand_Kd: (3, 3) K_p4 [N/m], K_d4 [N s/m] with the task-axis selection.

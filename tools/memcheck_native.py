@@ -6,7 +6,8 @@
 Runs: fig4 braced and free; lift-off with "continue" and with "stop"; a Painleve stop; two
 braces; the UR5 (a spatial arm, weighted inverse); the Panda (locked joints); the online brace
 with the estimator and a payload step; saturation at voltage limits, with a current loop; the
-free law with gravity compensation; every debug entry point of bracing._native.probes (rhs,
+free law with gravity compensation; a waypoint path; the posture term of the joint limits
+(free and braced) and a start with the currents of the command; every debug entry point of bracing._native.probes (rhs,
 jacobian, impact, body_terms, ode_test); a bad input that the core refuses and a dict with a key
 the binding's table does not know. Prints one line per case.
 """
@@ -36,6 +37,11 @@ CASES: list[tuple[str, list[str]]] = [
     ("fig16_base", ["braces.0.initial_m=[0.2,0.0]", "braces.0.target_m=[0.2,0.0]",
                     "target.center_m=[0.8,0.5]", "hand.initial_m=[0.8,0.5]",
                     "payload_kg=1.0"]),   # the sweep point that stops with Painleve
+    ("ur5_table_square", ["duration_s=0.5"]),   # a waypoint path (the spline's pieces)
+    ("panda_table_free", ["duration_s=0.3", "limit_avoidance.enabled=true",
+                          "limit_avoidance.margin=0.5"]),   # the posture term, in its bands
+    ("fig4_braced", ["duration_s=0.3", 'motor.initial_current="command"',
+                     "limit_avoidance.enabled=true", "limit_avoidance.margin=0.5"]),
 ]
 
 
