@@ -208,7 +208,7 @@ class Task:
 def hand_target(sc: Scenario, robot: RobotModel, geo: Geometry) -> HandTarget:
     """The hand target of ``sc`` in the world: the circle of Eq. 26-27 (``kind = "circle"``) or
     the clamped spline through the waypoints of ``target.times_s``/``points_m`` or of the CSV
-    file ``target.file`` (docs/assumptions.md, row 45)."""
+    file ``target.file`` (docs/assumptions.md, row 59)."""
     tg = sc.target
     if tg.kind == "circle":
         center = geo.world_point(tg.center_m, "target.center_m", robot.hand_fid)
