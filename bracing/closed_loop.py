@@ -256,20 +256,8 @@ class ClosedLoop:
         """The closed loop at (t [s], y) for the sets of ``plan``: (dy/dt, or None without
         ``rates``, f_n [N], v [V], the plant's terms)."""
         pr, lay = self.problem, self.layout
-        theta, dtheta, i = y[lay.theta], y[lay.dtheta], y[lay.i]
-        q = self.q_of(theta) if self._unbounded else theta
-        m_plant = self.payload(t)
-        m_ctrl = float(y[lay.m_hat]) if pr.estimator else m_plant
-        # the plant (Eq. 20-22) with the points in contact
-        self.plant.set_payload(m_plant)
-        st = plan.plant.terms(q, dtheta, gravity=plan.plant_gravity)
-        # the controller's terms: its payload, the points it braces
-        if plan.ctrl is None:
-            st_c = st
-        else:
-            if pr.estimator:
-                self.ctrl_arm.set_payload(m_ctrl)
-            st_c = plan.ctrl.terms(q, dtheta, gravity=plan.ctrl_gravity)
+        dtheta, i = y[lay.dtheta], y[lay.i]
+        q, m_ctrl, st, st_c = self._terms(plan, t, y)
         tau = self._command(plan, t, y, st_c, m_ctrl)                       # Eq. 23-24 / 31
         v = self.voltage_law.voltage(tau, dtheta, i)         # Eq. 25 (or a current loop)
         tau_m = self.drive.torque(i)                                       # Eq. 20
@@ -302,23 +290,30 @@ class ClosedLoop:
         idx = plan.control_idx
         return plan.controller.torque(t, st_c, b[idx], db[idx], theta)
 
-    def command(self, t: float, y: np.ndarray, contact: Points, control: Points) -> np.ndarray:
-        """The controller's torque command tau [N·m] at (t [s], y) for these sets, by the
-        classes of the equations (the fused copy gives the same numbers)."""
-        plan = self._plans.get((contact, control)) or self.plan(contact, control)
+    def _terms(self, plan: SetPlan, t: float, y: np.ndarray
+               ) -> tuple[np.ndarray, float, StateTerms, StateTerms]:
+        """(Pinocchio's q, the controller's payload [kg], the plant's terms with the points in
+        contact, the controller's with its payload and the points it braces) at (t [s], y)."""
         pr, lay = self.problem, self.layout
         theta, dtheta = y[lay.theta], y[lay.dtheta]
         q = self.q_of(theta) if self._unbounded else theta
         m_plant = self.payload(t)
         m_ctrl = float(y[lay.m_hat]) if pr.estimator else m_plant
+        # the plant (Eq. 20-22) with the points in contact
         self.plant.set_payload(m_plant)
         st = plan.plant.terms(q, dtheta, gravity=plan.plant_gravity)
+        # the controller's terms: its payload, the points it braces
         if plan.ctrl is None:
-            st_c = st
-        else:
-            if pr.estimator:
-                self.ctrl_arm.set_payload(m_ctrl)
-            st_c = plan.ctrl.terms(q, dtheta, gravity=plan.ctrl_gravity)
+            return q, m_ctrl, st, st
+        if pr.estimator:
+            self.ctrl_arm.set_payload(m_ctrl)
+        return q, m_ctrl, st, plan.ctrl.terms(q, dtheta, gravity=plan.ctrl_gravity)
+
+    def command(self, t: float, y: np.ndarray, contact: Points, control: Points) -> np.ndarray:
+        """The controller's torque command tau [N·m] at (t [s], y) for these sets, by the
+        classes of the equations (the fused copy gives the same numbers)."""
+        plan = self._plans.get((contact, control)) or self.plan(contact, control)
+        _, m_ctrl, _, st_c = self._terms(plan, t, y)
         return self._command(plan, t, y, st_c, m_ctrl)
 
     def _loss_rates(self, st: StateTerms, fn: np.ndarray, i: np.ndarray,

@@ -123,9 +123,8 @@ class FusedPointLoop:
         self.ctrl = FusedPointTerms(plan.ctrl) if plan.ctrl is not None else None
         self.estimator = pr.estimator
         hand = loop.hand
-        # the circle's arithmetic is written out below; a path is evaluated by its class
-        self.circle = isinstance(hand.target, CircleTarget)
-        self.path = None if self.circle else hand.target
+        # the circle's arithmetic is written out (hand_errors); a path is evaluated by its class
+        self.path = None if isinstance(hand.target, CircleTarget) else hand.target
         if isinstance(hand.target, CircleTarget):
             self.xyz, self.w = hand.target.per_axis, hand.target.omega
         self.Kp, self.Kd = hand.Kp, hand.Kd

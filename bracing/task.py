@@ -197,7 +197,6 @@ class Task:
                    brace_targets=targets, brace_Kp=kp, brace_Kd=kd,
                    fn_desired=np.array([b.fn_desired_N for b in sc.braces[:p]], dtype=float))
 
-
     @property
     def circle(self) -> HandTarget:
         """The hand target under its earlier name (:attr:`target`; a path has ``center`` and
