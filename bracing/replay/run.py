@@ -12,7 +12,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -219,16 +219,7 @@ class ReplayRun:
         if p not in (0, len(frames)):
             raise ReplayError(f"replay: {ts_path} has {p} columns fn1..fn{p} but {sc_path} lists "
                               f"{len(frames)} braces")
-        center = numbers("target.center_m", get("target.center_m"), (2, 3))
-        normal = np.array([1.0, 0.0, 0.0])
-        if center.size == 2:
-            center = np.array([0.0, center[0], center[1]])
-        elif "normal" in get("target"):
-            normal = numbers("target.normal", get("target.normal"), (3,))
-        radius = float(numbers("target.radius_m", get("target.radius_m"), (1,))[0])
-        drawn = _reference_path(get("target"), cols, ts_path)
-        if drawn is not None:
-            center, radius = 0.5 * (drawn.min(axis=0) + drawn.max(axis=0)), 0.0
+        center, normal, radius, drawn = _target(get, numbers, cols, ts_path)
         name, mode = str(get("name")), str(sc.get("mode", ""))
         try:
             return cls(
@@ -254,6 +245,25 @@ class ReplayRun:
             )
         except InvalidParameter as exc:
             raise ReplayError(f"replay: {folder}: {exc}") from None
+
+
+def _target(get: Callable[[str], Any], numbers: Callable[[str, Any, tuple[int, ...]], np.ndarray],
+            cols: dict[str, np.ndarray], ts_path: Path
+            ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None]:
+    """(centre (3,) [m], normal (3,), radius [m], the reference's path or None) of a run's
+    target, read by ``get`` and checked by ``numbers`` (:meth:`ReplayRun.from_output_dir`'s): a
+    circle's fields, or a path's reference (centre: the middle of its box, radius 0)."""
+    center = numbers("target.center_m", get("target.center_m"), (2, 3))
+    normal = np.array([1.0, 0.0, 0.0])
+    if center.size == 2:
+        center = np.array([0.0, center[0], center[1]])
+    elif "normal" in get("target"):
+        normal = numbers("target.normal", get("target.normal"), (3,))
+    radius = float(numbers("target.radius_m", get("target.radius_m"), (1,))[0])
+    drawn = _reference_path(get("target"), cols, ts_path)
+    if drawn is not None:
+        center, radius = 0.5 * (drawn.min(axis=0) + drawn.max(axis=0)), 0.0
+    return center, normal, radius, drawn
 
 
 def _reference_path(target: Any, cols: dict[str, np.ndarray], ts_path: Path
