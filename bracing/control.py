@@ -8,7 +8,7 @@ without a current loop, for a controller on its own.
 
 Beyond the paper: a hand target through waypoints (:class:`PathTarget`, a clamped cubic spline
 in place of the circle of Eq. 26-27) and joint-limit avoidance in the null space of the task
-(:class:`LimitBarrier`, a posture term added to p of Eq. 24); docs/assumptions.md, rows 59-60.
+(:class:`LimitBarrier`, a posture term added to p of Eq. 24); docs/assumptions.md, rows 62-63.
 """
 
 from __future__ import annotations
@@ -253,7 +253,7 @@ HandTarget = CircleTarget | PathTarget
 @dataclass(frozen=True)
 class LimitBarrier:
     """Joint-limit avoidance in the null space of the task (beyond the paper; Eq. 24 extended,
-    docs/assumptions.md, row 60).
+    docs/assumptions.md, row 63).
 
     The posture torque is tau_U = -grad U(theta) of a smooth barrier on the position limits:
     inside a band of width delta_j = ``margin`` x (range of joint j) at each limit, with

@@ -171,7 +171,7 @@ TARGET_KINDS = ("circle", "waypoints", "csv")
 @dataclass(frozen=True)
 class Target:
     """The hand target r_d(t) of Eq. 24: the paper's circle (Eq. 26-27) or a path through
-    points (beyond the paper; docs/assumptions.md, row 59).
+    points (beyond the paper; docs/assumptions.md, row 62).
 
     Attributes:
         kind: ``circle`` (the default, Eq. 26-27), ``waypoints`` (``times_s`` and ``points_m``)
@@ -270,7 +270,7 @@ class Motor:
             ``command`` (i(0) = K_m^-1 tau(0), the currents of the initial torque command: the
             drive starts in electrical equilibrium) or ``auto`` (the default: ``command`` at the
             joints with a current loop, K_i > 0, ``zero`` at the voltage-driven ones of Eq. 25;
-            docs/assumptions.md, row 61).
+            docs/assumptions.md, row 64).
     """
 
     D: float | tuple[float, ...] = 2.9
@@ -292,7 +292,7 @@ class Motor:
 @dataclass(frozen=True)
 class LimitAvoidance:
     """Joint-limit avoidance in the null space of the task (beyond the paper; Eq. 24 extended,
-    docs/assumptions.md, row 60).
+    docs/assumptions.md, row 63).
 
     A posture torque -K_lim grad U(theta) of a smooth barrier U on the URDF position limits,
     projected into the null space of the task (the hand's task axes, the brace points' position

@@ -129,6 +129,12 @@ class Task:
     brace_Kd: np.ndarray
     fn_desired: np.ndarray
 
+    @property
+    def circle(self) -> HandTarget:
+        """The hand target under its earlier name (:attr:`target`; a path has ``center`` and
+        ``points`` too)."""
+        return self.target
+
     @classmethod
     def build(cls, scenario: Scenario, robot: RobotModel) -> Task:
         """The task of ``scenario`` on ``robot`` (validated: one-line errors naming the field)."""
@@ -197,17 +203,11 @@ class Task:
                    brace_targets=targets, brace_Kp=kp, brace_Kd=kd,
                    fn_desired=np.array([b.fn_desired_N for b in sc.braces[:p]], dtype=float))
 
-    @property
-    def circle(self) -> HandTarget:
-        """The hand target under its earlier name (:attr:`target`; a path has ``center`` and
-        ``points`` too)."""
-        return self.target
-
 
 def hand_target(sc: Scenario, robot: RobotModel, geo: Geometry) -> HandTarget:
     """The hand target of ``sc`` in the world: the circle of Eq. 26-27 (``kind = "circle"``) or
     the clamped spline through the waypoints of ``target.times_s``/``points_m`` or of the CSV
-    file ``target.file`` (docs/assumptions.md, row 59)."""
+    file ``target.file`` (docs/assumptions.md, row 62)."""
     tg = sc.target
     if tg.kind == "circle":
         center = geo.world_point(tg.center_m, "target.center_m", robot.hand_fid)

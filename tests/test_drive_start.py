@@ -6,7 +6,7 @@ with the currents of its initial command, i(0) = K_m^-1 tau(0) (``auto``), the p
 voltage-driven runs keep i(0) = 0, and where a scenario sets a voltage limit the summary and
 the CLI show the peak |v| beside it.
 
-The bound on the start (docs/assumptions.md, row 61): every shipped scenario drives the paper's
+The bound on the start (docs/assumptions.md, row 64): every shipped scenario drives the paper's
 motor (K_t 0.2 N·m/A, R 0.6 ohm, L 0.1 H; only the reduction k differs, which does not change
 the voltage the motor takes), so none may ask it for more in its first 0.1 s than the paper's
 own runs do (kept bit for bit; computed here from them: the tracking runs, whose hand starts up
