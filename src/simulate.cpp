@@ -229,6 +229,7 @@ RunResult simulate(const Problem& pb, const IntegratorSettings& settings,
   double last_progress = t_out[0];
   try {
     loop.interval = pb.schedule_interval(0.5 * (bounds[0] + bounds[1]));
+    if (start == nullptr) loop.start_currents(y);   // (a prediction starts from its state)
     {
       Vec f;
       Aux aux;

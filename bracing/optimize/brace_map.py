@@ -46,7 +46,7 @@ from bracing.optimize.evaluate import DEFAULT_ENGINE
 from bracing.optimize.objective import ENERGY_KEY, TRACKING_KEY, Objective
 from bracing.optimize.search import OptimizeResult, SearchSettings, minimize
 from bracing.optimize.variables import Variable, check_variables
-from bracing.scenario import load_scenario
+from bracing.scenario import load_scenario, require_circle
 from bracing.sweep.executors import Executor
 
 __all__ = ["COLUMNS", "DEFAULT_CENTERS_Y_M", "DEFAULT_CENTER_Z_M", "DEFAULT_HALF_RANGE_M",
@@ -279,6 +279,7 @@ def plan_map(scenario: str, overrides: Sequence[str] = (), *,
     arm), a ``brace_point`` map when it is 3-D (a spatial arm). The arguments are those of
     :func:`compute_map`; each applies to one kind and is refused for the other."""
     sc = load_scenario(scenario, list(overrides))
+    require_circle(sc, "brace-map")
     if len(sc.target.center_m) == 2:
         return _planar_plan(centers_y_m, center_z_m, payloads_kg, yd2_range_m, brace_ranges_m)
     return _spatial_plan(scenario, overrides, centers_y_m, center_z_m, payloads_kg,

@@ -88,7 +88,7 @@ def targets_from_map(setup: RunSetup, k: int, path: Path) -> tuple[np.ndarray, n
             raise ScenarioError(f"braces[{k}].map: the map holds brace points (x, y, z) of a "
                                 "spatial arm; a planar arm reads a y_d2 map")
         try:
-            points = np.array([bmap.point(float(m), task.circle.center) for m in payloads])
+            points = np.array([bmap.point(float(m), task.target.center) for m in payloads])
         except BracingError as exc:
             raise ScenarioError(f"braces[{k}].map: {exc}") from None
         return payloads, points
@@ -96,7 +96,7 @@ def targets_from_map(setup: RunSetup, k: int, path: Path) -> tuple[np.ndarray, n
         raise ScenarioError(f"braces[{k}].map: the map holds y_d2 along the floor of a planar "
                             "arm; a spatial arm reads a map made by `bracing brace-map` on a "
                             "spatial scenario (brace points), or gives online_targets")
-    center_h = float(plane.to_plane(task.circle.center)[0])
+    center_h = float(plane.to_plane(task.target.center)[0])
     height = float(plane.to_plane(task.brace_targets[k])[1])
     fid = setup.robot.brace_fids[k]
     try:
