@@ -12,17 +12,18 @@ import dataclasses
 import functools
 import json
 import math
+import os
 import reprlib
 import tomllib
 import types
 import typing
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Union, get_args, get_origin
 
 from bracing.errors import ScenarioError
-from bracing.resources import data_dir
+from bracing.resources import data_dir, data_root, packaged_file
 
 SCENARIO_DIR = data_dir("scenarios")
 
@@ -61,16 +62,21 @@ class Brace:
         target_m: brace position target r_d2 [m] (y_d2 of Eq. 24 is its y); default: initial_m.
         fn_desired_N: f_nd [N] (Eq. 28).
         friction_K: sliding friction coefficient K [-] (Eq. 13), 0 <= K < 1.
+        controller_friction_K: the K [-] the controller believes (its Eq. 19 and the seek's
+            predictions); empty: ``friction_K`` (the paper's controller knows it).
         kp: K_p2y [N/m] of Eq. 24.
         kd: K_d2y [N·s/m] of Eq. 24.
         axes: world axes (0 = x, 1 = y, 2 = z) on which the brace position term of Eq. 24
             acts, always within the surface plane; empty: the hand's task axes (y for the
             paper's arm, both surface directions for a spatial arm on a horizontal table).
-        placement: ``fixed`` (the target stays at ``target_m``) or ``online`` (the target
+        placement: ``fixed`` (the target stays at ``target_m``), ``online`` (the target
             follows the energy-optimal brace position of ``map`` for the payload the controller
-            believes it carries, see ``[placement]``).
+            believes it carries) or ``seek`` (no map: the target moves towards the least energy
+            the controller predicts with its own model from its measurements); see
+            ``[placement]``.
         map: with ``online``: an optimal-brace map file (Parquet, made by ``bracing optimize
-            --map``), a path relative to the scenario file or the project; or ``online_targets``.
+            --map``), a path relative to the scenario file or the project; or ``online_targets``
+            (``seek`` reads neither).
         online_targets: with ``online`` and no map: [[payload_kg, h, w], ...] (planar) or
             [[payload_kg, x, y, z], ...] brace targets [m] per payload [kg].
     """
@@ -84,33 +90,107 @@ class Brace:
     target_m: Vec | None = None
     fn_desired_N: float = 30.0
     friction_K: float = 0.1
+    controller_friction_K: float | None = None
     kp: float = 150.0
     kd: float = 75.0
     axes: tuple[int, ...] = ()
-    placement: Literal["fixed", "online"] = "fixed"
+    placement: Literal["fixed", "online", "seek"] = "fixed"
     map: str = ""
     online_targets: tuple[tuple[float, ...], ...] = ()
 
     def __post_init__(self) -> None:
         check_axes(self.axes, "axes")
+        K = self.controller_friction_K
+        if K is not None and not (math.isfinite(K) and 0 <= K < 1):
+            raise ScenarioError(f"controller_friction_K: must be in [0, 1) or empty, got {K}")
 
 
 @dataclass(frozen=True)
 class Placement:
-    """How an online brace target moves (``braces.N.placement = "online"``).
+    """How an online or seeking brace target moves (``braces.N.placement = "online"`` or
+    ``"seek"``), and how the seek plans (docs/assumptions.md; the rules in bracing/problem.py,
+    "Seek placement").
 
     Attributes:
-        time_constant_s: tau_b of the target's first-order lag [s], > 0.
+        time_constant_s: tau_b of the target's first-order lag towards its goal [s], > 0.
         speed_mps: largest speed of the target along the surface [m/s], > 0.
+        method: the seek's method: ``predict`` (the controller predicts the energy of a few
+            candidate goals with its own model from its present state and steps towards the
+            least; the only one).
+        replan_s: period of the seek's re-plan instants [s], > 0.
+        settle_s: predicted time before the scored window [s], >= 0.
+        window_periods: the scored window, in whole periods of the hand's circle (>= 1; a whole
+            period cancels the circle's phase).
+        radius_max_m: the largest search radius R (trust region) [m], > 0.
+        radius_min_m: the smallest R [m], in (0, radius_max_m]; a search at R_min whose step
+            keeps R at R_min is convergence.
+        candidates: predictions per search (odd, >= 3).
+        replan_payload_kg: an estimate change [kg] that restarts the search, > 0.
+        refresh_s: a converged seek searches again after this long [s] (0: never).
+        range_m: the goal stays within this distance of ``target_m`` along each search
+            direction [m], > 0.
     """
 
     time_constant_s: float = 1.0
     speed_mps: float = 0.05
+    method: Literal["predict"] = "predict"
+    replan_s: float = 0.5
+    settle_s: float = 10.0
+    window_periods: int = 1
+    radius_max_m: float = 0.2
+    radius_min_m: float = 0.01
+    candidates: int = 5
+    replan_payload_kg: float = 0.05
+    refresh_s: float = 30.0
+    range_m: float = 0.5
 
     def __post_init__(self) -> None:
-        for name in ("time_constant_s", "speed_mps"):
-            if not getattr(self, name) > 0:
-                raise ScenarioError(f"placement.{name}: must be > 0, got {getattr(self, name)}")
+        for name in ("time_constant_s", "speed_mps", "replan_s", "radius_max_m",
+                     "replan_payload_kg", "range_m"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val > 0):
+                raise ScenarioError(f"placement.{name}: must be > 0, got {val}")
+        for name in ("settle_s", "refresh_s"):
+            val = getattr(self, name)
+            if not (math.isfinite(val) and val >= 0):
+                raise ScenarioError(f"placement.{name}: must be >= 0 s, got {val}")
+        if not (math.isfinite(self.radius_min_m) and 0 < self.radius_min_m <= self.radius_max_m):
+            raise ScenarioError(f"placement.radius_min_m: must be in (0, radius_max_m = "
+                                f"{self.radius_max_m}] m, got {self.radius_min_m}")
+        if self.window_periods < 1:
+            raise ScenarioError(f"placement.window_periods: must be >= 1 whole period, got "
+                                f"{self.window_periods}")
+        if self.candidates < 3 or self.candidates % 2 == 0:
+            raise ScenarioError(f"placement.candidates: must be odd and >= 3, got "
+                                f"{self.candidates}")
+
+
+@dataclass(frozen=True)
+class Sensors:
+    """The controller's current sensors (beyond the paper: the paper's controller reads exact
+    currents; bracing/sensors.py).
+
+    Attributes:
+        current_noise_A: the rms noise sigma of every current sensor [A], >= 0 (0: none); the
+            controller reads i + sigma n(t) in its estimator, its current loop and the seek's
+            predictions.
+        noise_seed: the seed of the noise (an integer >= 0).
+        noise_dt_s: the knot spacing of the band-limited noise [s], > 0 (flat up to about
+            1 / (2 noise_dt_s)).
+    """
+
+    current_noise_A: float = 0.0
+    noise_seed: int = 0
+    noise_dt_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.current_noise_A) and self.current_noise_A >= 0):
+            raise ScenarioError(f"sensors.current_noise_A: must be >= 0 A, got "
+                                f"{self.current_noise_A}")
+        if self.noise_seed < 0:
+            raise ScenarioError(f"sensors.noise_seed: must be >= 0, got {self.noise_seed}")
+        if not (math.isfinite(self.noise_dt_s) and self.noise_dt_s > 0):
+            raise ScenarioError(f"sensors.noise_dt_s: must be > 0 s, got {self.noise_dt_s}")
 
 
 @dataclass(frozen=True)
@@ -164,22 +244,86 @@ class Hand:
         check_axes(self.axes, "hand.axes")
 
 
+#: what a hand target may be (``target.kind``)
+TARGET_KINDS = ("circle", "waypoints", "csv")
+
+
 @dataclass(frozen=True)
 class Target:
-    """The circular hand target of Eq. 26-27.
+    """The hand target r_d(t) of Eq. 24: the paper's circle (Eq. 26-27) or a path through
+    points (beyond the paper; docs/assumptions.md, row 62).
 
     Attributes:
-        center_m: (y_c, z_c) planar or (x, y, z) spatial [m].
-        radius_m: circle radius [m].
-        period_s: time of one turn [s].
-        u, v: in-plane axes for a spatial circle (3,) [-]; planar: (y, z).
+        kind: ``circle`` (the default, Eq. 26-27), ``waypoints`` (``times_s`` and ``points_m``)
+            or ``csv`` (``file``). A path passes through each point at its time: a cubic spline
+            at rest at its first and last point (clamped, twice continuously differentiable),
+            held at the first point before its first time and at the last after its last.
+        center_m: (y_c, z_c) planar or (x, y, z) spatial [m] (circle).
+        radius_m: circle radius [m] (circle).
+        period_s: time of one turn [s] (circle).
+        u, v: in-plane axes for a spatial circle (3,) [-]; planar: (y, z) (circle).
+        times_s: the waypoints' times [s], increasing, the first >= 0 (waypoints).
+        points_m: the waypoints [m], one per time: (h, w) in the plane of a planar arm, (x, y,
+            z) for a spatial one (waypoints).
+        file: a CSV file with the header ``t_s,x_m,y_m,z_m`` (spatial arms) or ``t_s`` and the
+            two plane coordinates of a planar arm (``t_s,y_m,z_m`` for the paper's), one
+            waypoint per row; a path relative to the scenario file (csv).
     """
 
+    kind: Literal["circle", "waypoints", "csv"] = "circle"
     center_m: Vec = (0.9, 0.5)
     radius_m: float = 0.2
     period_s: float = 10.0
     u: Vec = (1.0, 0.0, 0.0)
     v: Vec = (0.0, 1.0, 0.0)
+    times_s: tuple[float, ...] = ()
+    points_m: tuple[tuple[float, ...], ...] = ()
+    file: str = ""
+
+    def __post_init__(self) -> None:
+        given = [name for name, value in (("times_s", self.times_s),
+                                          ("points_m", self.points_m), ("file", self.file))
+                 if value]
+        allowed = {"circle": (), "waypoints": ("times_s", "points_m"), "csv": ("file",)}
+        wrong = [name for name in given if name not in allowed[self.kind]]
+        if wrong:
+            used = {"times_s": "waypoints", "points_m": "waypoints", "file": "csv"}[wrong[0]]
+            raise ScenarioError(f"target.{wrong[0]}: only for kind = '{used}', but kind = "
+                                f"'{self.kind}'")
+        if self.kind == "csv" and not self.file:
+            raise ScenarioError("target.file: kind = 'csv' needs a CSV file of waypoints "
+                                "(t_s and the coordinates in m)")
+        if self.kind == "waypoints":
+            check_waypoints(self.times_s, [len(p) for p in self.points_m], "target")
+
+
+def require_circle(sc: Scenario, command: str) -> None:
+    """Refuse, in one line, a scenario whose target is not a circle in a study that moves the
+    circle's centre (``bracing sweep``, ``bracing brace-map``): its centre would be ignored."""
+    if sc.target.kind != "circle":
+        raise ScenarioError(
+            f"target.kind: {command} varies the centre of the target circle (Eq. 26-27), but "
+            f"scenario {sc.name} has a '{sc.target.kind}' target; use `bracing optimize "
+            f"SCENARIO --vary KEY=LO:HI`, which varies any scenario field")
+
+
+def check_waypoints(times: Sequence[float], sizes: Sequence[int], where: str) -> None:
+    """Waypoints of a path target: at least 2, increasing times from >= 0 s, one point of 2 or
+    3 coordinates per time, all of the same size; else one line naming ``where``'s field."""
+    if len(times) < 2:
+        raise ScenarioError(f"{where}.times_s: need at least 2 waypoints, got {len(times)}")
+    if len(sizes) != len(times):
+        raise ScenarioError(f"{where}.points_m: need one point per time ({len(times)}), got "
+                            f"{len(sizes)}")
+    if times[0] < 0:
+        raise ScenarioError(f"{where}.times_s: the first time must be >= 0 s, got {times[0]}")
+    for k in range(1, len(times)):
+        if not times[k] > times[k - 1]:
+            raise ScenarioError(f"{where}.times_s: times must increase, got {times[k]} s after "
+                                f"{times[k - 1]} s (waypoint {k})")
+    if any(s not in (2, 3) for s in sizes) or len(set(sizes)) > 1:
+        raise ScenarioError(f"{where}.points_m: every point needs 2 (planar) or 3 (spatial) "
+                            f"coordinates in m, the same for all; got sizes {sorted(set(sizes))}")
 
 
 @dataclass(frozen=True)
@@ -202,6 +346,11 @@ class Motor:
         current_loop_gain_V_per_A: 0 (the default): the paper's voltage-driven motors, v = K_v
             tau (Eq. 25). K_i > 0 [V/A]: current-controlled drives, v = K_v tau + K_m dq +
             K_i (tau / K_m - i), whose current follows tau / K_m within L / (R + K_i).
+        initial_current: the currents i(0) [A]: ``zero`` (the paper's start, i(0) = 0),
+            ``command`` (i(0) = K_m^-1 tau(0), the currents of the initial torque command: the
+            drive starts in electrical equilibrium) or ``auto`` (the default: ``command`` at the
+            joints with a current loop, K_i > 0, ``zero`` at the voltage-driven ones of Eq. 25;
+            docs/assumptions.md, row 64).
     """
 
     D: float | tuple[float, ...] = 2.9
@@ -217,6 +366,39 @@ class Motor:
     Kv: float | tuple[float, ...] | None = None
     voltage_limit_V: float | tuple[float, ...] | None = None
     current_loop_gain_V_per_A: float | tuple[float, ...] = 0.0
+    initial_current: Literal["auto", "zero", "command"] = "auto"
+
+
+@dataclass(frozen=True)
+class LimitAvoidance:
+    """Joint-limit avoidance in the null space of the task (beyond the paper; Eq. 24 extended,
+    docs/assumptions.md, row 63).
+
+    A posture torque -K_lim grad U(theta) of a smooth barrier U on the URDF position limits,
+    projected into the null space of the task (the hand's task axes, the brace points' position
+    terms and, when braced, B of Eq. 16): it moves the arm's self-motion away from its limits
+    without changing the hand's, the brace points' or the brace force's accelerations.
+
+    Attributes:
+        enabled: add the posture torque (off: the paper's controllers as they are).
+        gain: K_lim, the torque [N·m] (a force [N] at a prismatic joint) at a limit, > 0; a
+            number or one per joint.
+        margin: the band inside each limit where the barrier acts, as a fraction of the
+            joint's range, in (0, 0.5].
+    """
+
+    enabled: bool = False
+    gain: float | tuple[float, ...] = 20.0
+    margin: float = 0.1
+
+    def __post_init__(self) -> None:
+        gains = self.gain if isinstance(self.gain, tuple) else (self.gain,)
+        if not all(g > 0 for g in gains):
+            raise ScenarioError(f"limit_avoidance.gain: must be > 0 (N·m or N), got "
+                                f"{_shown(self.gain)}")
+        if not 0 < self.margin <= 0.5:
+            raise ScenarioError(f"limit_avoidance.margin: a fraction of the joint range in "
+                                f"(0, 0.5], got {self.margin}")
 
 
 @dataclass(frozen=True)
@@ -296,7 +478,8 @@ class Scenario:
         ik_seed_q_rad: the configuration [rad] whose nearest solution the inverse kinematics
             of a spatial arm takes; empty: the robot's SRDF ``default``, else q = 0 (clipped
             into the joint limits).
-        braces, hand, target, motor, numerics, estimator, placement: see their classes.
+        braces, hand, target, motor, numerics, estimator, placement, sensors,
+            limit_avoidance: see their classes.
     """
 
     name: str = "unnamed"
@@ -325,6 +508,8 @@ class Scenario:
     numerics: Numerics = field(default_factory=Numerics)
     estimator: Estimator = field(default_factory=Estimator)
     placement: Placement = field(default_factory=Placement)
+    sensors: Sensors = field(default_factory=Sensors)
+    limit_avoidance: LimitAvoidance = field(default_factory=LimitAvoidance)
 
     def __post_init__(self) -> None:
         if not self.duration_s > 0:
@@ -359,7 +544,8 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         return _to_plain(dataclasses.asdict(self))
 
-    def with_overrides(self, overrides: Sequence[str]) -> Scenario:
+    def with_overrides(self, overrides: Sequence[str] | str) -> Scenario:
+        """This scenario with ``KEY=VALUE`` overrides (a list of them, or one string)."""
         return from_dict(apply_overrides(self.to_dict(), overrides))
 
 
@@ -655,12 +841,16 @@ def _parse_value(text: str, key: str) -> Any:
     return value
 
 
-def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+def apply_overrides(data: dict[str, Any], overrides: Sequence[str] | str) -> dict[str, Any]:
     """Apply ``KEY=VALUE`` overrides (dotted keys, list indices) to complete scenario data
-    (as :meth:`Scenario.to_dict` gives): every key must already exist."""
+    (as :meth:`Scenario.to_dict` gives): every key must already exist. A single string is one
+    override (``"payload_kg=0.4"``), not a sequence of characters."""
     check_nesting(data)
     out = json.loads(json.dumps(data))
-    for item in overrides:
+    items = [overrides] if isinstance(overrides, str) else list(overrides)
+    for item in items:
+        if not isinstance(item, str):
+            raise ScenarioError(f"overrides: each must be a 'KEY=VALUE' string, got {item!r}")
         key, eq, text = item.partition("=")
         if not eq:
             raise ScenarioError(f"--set {item}: must be KEY=VALUE")
@@ -689,19 +879,82 @@ def apply_overrides(data: dict[str, Any], overrides: Sequence[str]) -> dict[str,
 
 
 # ---------------------------------------------------------------------------------- loading
+#: the fields that hold a path, as (table, key) with "*" for each entry of a list, and the data
+#: folder (:mod:`bracing.resources`) where a packaged file of that kind is found by name;
+#: ``target.file`` is the trajectory file of a target that has one
+PATH_FIELDS: tuple[tuple[tuple[str, ...], str | None], ...] = (
+    (("robot",), "robots"), (("braces", "*", "map"), "maps"), (("target", "file"), None))
+
+
+def _is_robot_path(spec: str) -> bool:
+    """Whether a ``robot`` value is a path (a ``.urdf`` file, or any value with a folder in it)
+    rather than a name (``planar4r``, ``ur5``, ``erd:panda``)."""
+    return spec.lower().endswith(".urdf") or "/" in spec or "\\" in spec or spec.startswith("~")
+
+
+def _resolved(value: str, base: Path, kind: str | None) -> str:
+    """A path field's value made absolute: relative to ``base`` (the scenario file's folder)
+    where that file exists, else the packaged file of ``kind`` it names, else ``base / value``
+    (whose "no such file" then names the folder it was looked for in)."""
+    path = Path(value).expanduser()
+    if path.is_absolute():
+        return str(path)
+    here = base / path
+    if not here.exists() and kind is not None:
+        packaged = packaged_file(kind, value)
+        if packaged is not None:
+            return str(packaged.resolve())
+    return os.path.normpath(here)
+
+
+def map_paths(data: dict[str, Any], fn: Callable[[str, str | None], str]) -> dict[str, Any]:
+    """Replace, in place, every path of :data:`PATH_FIELDS` in scenario data by ``fn(path,
+    kind)`` (a robot's name is not a path: left as it is); returns ``data``."""
+    def visit(node: Any, keys: tuple[str, ...], kind: str | None) -> None:
+        head, rest = keys[0], keys[1:]
+        items = (list(enumerate(node)) if head == "*" and isinstance(node, list) else
+                 [(head, node[head])] if isinstance(node, dict) and head in node else [])
+        for slot, value in items:
+            if rest:
+                visit(value, rest, kind)
+            elif isinstance(value, str) and value and (kind != "robots"
+                                                        or _is_robot_path(value)):
+                node[slot] = fn(value, kind)
+
+    for keys, kind in PATH_FIELDS:
+        visit(data, keys, kind)
+    return data
+
+
+def resolve_paths(data: dict[str, Any], base: Path) -> dict[str, Any]:
+    """Scenario data (as read from its file) with every path field of :data:`PATH_FIELDS`
+    relative to ``base`` [an absolute folder] made absolute; names (a robot's) stay names."""
+    return map_paths(data, lambda value, kind: _resolved(value, base, kind))
+
+
 def scenario_names() -> list[str]:
     return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
 
 
-def load_scenario(spec: str, overrides: Sequence[str] | None = None) -> Scenario:
-    """Load a scenario by name (``scenarios/NAME.toml``) or path, then apply overrides."""
+def load_scenario(spec: str, overrides: Sequence[str] | str | None = None) -> Scenario:
+    """Load a scenario by name (``scenarios/NAME.toml``, from any folder) or path, then apply
+    overrides (a list of ``KEY=VALUE`` strings, or one such string).
+
+    Paths in the file (``robot``, ``braces.N.map``, ``target.file``) are relative to the file's
+    folder; a packaged scenario's to the packaged data folder (:func:`bracing.resources.data_root`),
+    where a path that is not in the file's folder is also looked for. They come out absolute.
+    """
     path = SCENARIO_DIR / f"{spec}.toml"
-    if not path.is_file():
+    packaged = path.is_file()
+    if not packaged:
         path = Path(spec).expanduser()
     if not path.is_file():
-        raise ScenarioError(
-            f"scenario: '{spec}' is neither a scenario name ({', '.join(scenario_names())}) "
-            "nor a file")
+        found = packaged_file("scenarios", spec)
+        if found is None:
+            raise ScenarioError(
+                f"scenario: '{spec}' is neither a scenario name ({', '.join(scenario_names())}) "
+                "nor a file")
+        path, packaged = found, True
     try:
         text = path.read_text(encoding="utf-8")
         data = json.loads(text) if path.suffix == ".json" else tomllib.loads(text)
@@ -717,5 +970,7 @@ def load_scenario(spec: str, overrides: Sequence[str] | None = None) -> Scenario
     except ScenarioError as exc:
         raise ScenarioError(f"scenario: {path.name}: {exc}") from None
     data.setdefault("name", path.stem)
-    scenario = from_dict(data)
+    base = data_root() if packaged else Path(os.path.abspath(path)).parent
+    scenario = from_dict(resolve_paths(data, base))
     return scenario.with_overrides(overrides) if overrides else scenario
+

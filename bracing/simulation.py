@@ -13,6 +13,7 @@ the power balance.
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from bracing import engines
 from bracing.dynamics import CoupledDynamics
+from bracing.errors import BracingWarning
 from bracing.model import ParsedRobot, RobotModel
 from bracing.problem import Problem
 from bracing.result import SimulationResult
@@ -28,6 +30,7 @@ from bracing.stages.assemble import assemble_problem
 from bracing.stages.outcome import build_result
 from bracing.stages.robot import cached_robot, robot_key
 from bracing.stages.setup import RunSetup, build_setup
+from bracing.stages.tables import warn_placement
 
 if TYPE_CHECKING:
     from bracing.constraint import BraceConstraint
@@ -94,6 +97,12 @@ class Simulation:
         return self.setup.voltage_limit
 
     @property
+    def warnings(self) -> tuple[str, ...]:
+        """What this run accepts but does not use, one line each
+        (:func:`bracing.stages.checks.initial_point_warnings`)."""
+        return self.setup.warnings
+
+    @property
     def q0(self) -> np.ndarray:
         """theta(0) (n,) [rad or m]."""
         return self.setup.q0
@@ -110,8 +119,8 @@ class Simulation:
 
     @property
     def target(self) -> Any:
-        """The hand target circle (Eq. 26-27)."""
-        return self.task.circle
+        """The hand target: the circle of Eq. 26-27 or a path (``target.kind``)."""
+        return self.task.target
 
     @property
     def surfaces(self) -> tuple[Any, ...]:
@@ -132,7 +141,10 @@ class Simulation:
         in :mod:`bracing.problem`). Joint and actuator limits are checked on the samples
         (:mod:`bracing.limits`, :mod:`bracing.stages.outcome`).
         """
-        return build_result(self.setup, engines.run(self.problem(), engine, progress))
+        samples = engines.run(self.problem(), engine, progress)
+        warn_placement(self.setup, samples.payload_est_kg if self.scenario.estimator.enabled
+                       else samples.payload_kg)   # an online brace beyond its map's payloads
+        return build_result(self.setup, samples)
 
     # --------------------------------------------------------------- readable model API
     def dynamics(self, points: tuple[int, ...]) -> CoupledDynamics:
@@ -171,4 +183,7 @@ def simulate(scenario: Scenario, progress: Callable[[float], None] | None = None
         progress: called with the simulated time t [s] as the run goes, or None.
         engine: ``native`` (the C++ core, the default) or ``python`` (the reference).
     """
-    return Simulation(scenario).run(progress, engine)
+    sim = Simulation(scenario)
+    for line in sim.warnings:
+        warnings.warn(line, BracingWarning, stacklevel=2)
+    return sim.run(progress, engine)

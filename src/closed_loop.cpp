@@ -45,6 +45,10 @@ ClosedLoop::ClosedLoop(const Problem& problem)
   bdot_.assign(p, Vec3::Zero());
   q_ = Vec::Zero(body.nq());
   needs_payload_ = pb.estimator || pb.payload_schedule_kg.cwiseAbs().maxCoeff() > 0.0;
+  own_friction_ = pb.control_friction_K != pb.friction_K;
+  goals = pb.brace_target_m;
+  if (pb.current_noise_A > 0.0)
+    noise_ = std::make_unique<SensorNoise>(pb.noise_seed, n, pb.noise_dt_s);
   if (pb.braced) {
     for (int k = 0; k < p; ++k) contact.push_back(k);
     control = contact;
@@ -75,6 +79,15 @@ void ClosedLoop::q_into(const Eigen::Ref<const Vec>& theta, Vec& q) const {
   }
 }
 
+void ClosedLoop::measured_current(double t, const Eigen::Ref<const Vec>& i, Vec& out) {
+  if (!noise_) {
+    out = i;
+    return;
+  }
+  noise_->at(t, noise_v_);
+  out = i + pb.current_noise_A * noise_v_;
+}
+
 Vec ClosedLoop::initial_state() const {
   Vec y = Vec::Zero(ny);
   y.head(n) = pb.theta0;
@@ -82,6 +95,15 @@ Vec ClosedLoop::initial_state() const {
   for (int k = 0; k < p; ++k)
     if (pb.online_slot[k] >= 0) y.segment<3>(i_b + 3 * pb.online_slot[k]) = pb.brace_target_m[k];
   return y;
+}
+
+void ClosedLoop::start_currents(Vec& y) {
+  bool any = false;
+  for (int j = 0; j < n; ++j) any = any || pb.current_from_command[j];
+  if (!any) return;
+  Vec f;
+  eval(0.0, y, f, nullptr, false);  // tau(0): the command does not depend on i
+  for (int j = 0; j < n; ++j) y[2 * n + j] = pb.current_from_command[j] ? tau_[j] / pb.Km[j] : 0.0;
 }
 
 namespace {
@@ -130,7 +152,7 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
     const int slot = pb.online_slot[k];
     if (slot >= 0) {
       b_[k] = y.segment<3>(i_b + 3 * slot);
-      bdot_[k] = placement_rate(pb, k, b_[k], m_hat);
+      bdot_[k] = pb.seek[k] ? goal_rate(pb, b_[k], goals[k]) : placement_rate(pb, k, b_[k], m_hat);
     } else {
       b_[k] = pb.brace_target_m[k];
       bdot_[k].setZero();
@@ -140,25 +162,36 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   // the plant's force relation (contact set)
   const bool in_contact = !contact.empty();
   if (in_contact)
-    force_relation(pb, kin_, contact, plant_.Minv, &plant_, plant_.stamp, plant_.bias, rel_plant_);
+    force_relation(pb, kin_, contact, pb.friction_K, plant_.Minv, &plant_, plant_.stamp,
+                   plant_.bias, rel_plant_);
 
   // the controller (control set, its own payload)
   Vec3 rd, drd;
-  circle_target(pb, t, rd, drd);
+  hand_target(pb, t, rd, drd);                                                 // Eq. 26-27
   Vec& tau = tau_;
   if (!free_law) {
     const ForceRelation* rel = &rel_plant_;
-    if (own_ctrl || control != contact) {
-      force_relation(pb, kin_, control, ctrl.Minv, &ctrl, ctrl.stamp, ctrl.bias, rel_ctrl_);
+    if (own_ctrl || own_friction_ || control != contact) {
+      force_relation(pb, kin_, control, pb.control_friction_K, ctrl.Minv, &ctrl, ctrl.stamp,
+                     ctrl.bias, rel_ctrl_);
       rel = &rel_ctrl_;
     }
     Vec& p_vec = p_;
     hand_torque(pb, bt_, dtheta, rd, drd, p_vec);
     add_brace_torque(pb, bt_, kin_, control, b_, bdot_, p_vec);                // Eq. 24
+    if (pb.limit_avoidance) {                                                  // + N tau_U
+      null_space_rows(pb, bt_, kin_, control, control_scratch_.rows);
+      add_limit_torque(pb, y.head(n), ctrl.Minv.matrix(), control_scratch_.rows, p_vec,
+                       control_scratch_);
+    }
     bracing_torque(pb, *rel, p_vec, tau, control_scratch_);                    // Eq. 23
     ctrl_rel_ = rel;
   } else {
     hand_torque(pb, bt_, dtheta, rd, drd, tau);                                // Eq. 31
+    if (pb.limit_avoidance) {                                                  // + N tau_U
+      null_space_rows(pb, bt_, kin_, control, control_scratch_.rows);
+      add_limit_torque(pb, y.head(n), ctrl.Minv.matrix(), control_scratch_.rows, tau, control_scratch_);
+    }
     p_ = tau;
     if (pb.free_gravity_compensation) tau += gravity_torque(bt_, g_w, m_hat);
     ctrl_rel_ = nullptr;
@@ -169,8 +202,9 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
   m_hat_ = m_hat;
   own_ctrl_ = own_ctrl;
   saturate_torque(pb, tau);
+  measured_current(t, cur, cur_meas_);                       // what the controller reads
   Vec& v = v_;
-  voltage_law(pb, tau, dtheta, cur, v, dv_di_);                                // Eq. 25
+  voltage_law(pb, tau, dtheta, cur_meas_, v, dv_di_);                          // Eq. 25
 
   // the plant (Eq. 1, 20, 21)
   motor_torque(pb, cur, tau_m_);                                               // Eq. 20
@@ -194,8 +228,9 @@ void ClosedLoop::eval(double t, const Vec& y, Vec& f, Aux* aux, bool checks) {
     if (in_contact) tau_c_.noalias() = rel_plant_.WT * fn_;
     Vec dp_hat;
     double dm_hat = 0.0;
-    observer_rates(pb, bt_, g_w, dtheta, tau_m_, tau_c_, y.segment(i_phat, n), y[i_mhat], dp_hat,
-                   dm_hat);
+    const Vec tau_meas = noise_ ? Vec(pb.Km.cwiseProduct(cur_meas_)) : tau_m_;
+    observer_rates(pb, bt_, g_w, dtheta, tau_meas, tau_c_, y.segment(i_phat, n), y[i_mhat],
+                   dp_hat, dm_hat);
     f.segment(i_phat, n) = dp_hat;
     f[i_mhat] = dm_hat;
   }
@@ -301,7 +336,7 @@ void ClosedLoop::sample_aux(double t, const Vec& y, const Vec& z, Aux& aux) {
   }
   aux.hand = hand_r_;
   Vec3 drd;
-  circle_target(pb, t, aux.hand_d, drd);
+  hand_target(pb, t, aux.hand_d, drd);
   aux.m_plant = pb.payload_in(interval, t);
   aux.m_hat = pb.estimator ? y[i_mhat] : aux.m_plant;
   aux.a_min = aux.r_min = 0.0;

@@ -24,7 +24,7 @@ struct OutputPoint {
 class ClosedLoopOde : public OdeSystem {
  public:
   explicit ClosedLoopOde(ClosedLoop& closed_loop, bool analytic = true)
-      : loop(closed_loop), analytic_(analytic) {}
+      : loop(closed_loop), analytic_(analytic && closed_loop.linearizable()) {}
   int size() const override { return loop.ny; }
   int stiff_size() const override { return loop.nd; }
   int second_order_size() const override { return loop.n; }  // theta' = theta_dot

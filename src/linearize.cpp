@@ -53,9 +53,10 @@ Vec3 placement_slope(const Problem& pb, int k, double m) {
   return (T[j] - T[j - 1]) / (grid[j] - grid[j - 1]);
 }
 
-//! d bdot = D du of placement_rate (bdot = u min(1, v/|u|)), du = (T'(m) dm - db) / tau.
-Mat3 placement_gain(const Problem& pb, int k, const Vec3& b, double m) {
-  const Vec3 u = (placement_target(pb, k, m) - b) / pb.placement_time_constant_s;
+//! d bdot = D du of goal_rate (bdot = u min(1, v/|u|)) towards ``goal`` (the map's T_k(m), or
+//! a seek's goal), du = (T'(m) dm - db) / tau.
+Mat3 placement_gain(const Problem& pb, const Vec3& goal, const Vec3& b) {
+  const Vec3 u = (goal - b) / pb.placement_time_constant_s;
   const double speed = u.norm();
   if (speed <= pb.placement_speed_mps) return Mat3::Identity();
   const Vec3 e = u / speed;
@@ -178,8 +179,11 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
   for (int k = 0; k < p; ++k) {
     const int slot = pb.online_slot[k];
     if (slot < 0) continue;
-    const Mat3 D = placement_gain(pb, k, b_[k], m_hat_);
-    const Vec3 slope = placement_slope(pb, k, m_hat_) / pb.placement_time_constant_s;
+    // a seek's goal is constant between its re-plan instants (breakpoints): no slope
+    const bool seek = pb.seek[k] != 0;
+    const Mat3 D = placement_gain(pb, seek ? goals[k] : placement_target(pb, k, m_hat_), b_[k]);
+    const Vec3 slope = seek ? Vec3::Zero()
+                            : Vec3(placement_slope(pb, k, m_hat_) / pb.placement_time_constant_s);
     L.du.setZero(3, T);
     L.du.middleCols(cb + 3 * slot, 3) = -Mat3::Identity() / pb.placement_time_constant_s;
     if (pb.estimator)
@@ -212,7 +216,7 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
     L.dfh.middleCols(cq, n).noalias() = -pb.hand_Kp * Jh;
     L.dfh.middleCols(cq, n).noalias() -= pb.hand_Kd * L.Jv_h;
     L.dfh.middleCols(cv, n).noalias() = -pb.hand_Kd * Jh;
-    const Vec3 ddrd = -pb.circle_omega * pb.circle_omega * (rd_ - pb.circle_center_m);
+    const Vec3 ddrd = target_acceleration(pb, t, rd_);
     L.dfh.col(ct) = pb.hand_Kp * drd_ + pb.hand_Kd * ddrd;
     L.dp.noalias() += Jh.transpose() * L.dfh;
     for (const int k : control) {
@@ -270,9 +274,10 @@ void ClosedLoop::linearize(double t, const Vec& y, Mat& J, Vec& ft, Mat* Gz, Vec
     L.G.setZero(n, n);
     for (int j = 0; j < sk; ++j) {  // - d(W f_nd)
       const int k = rel.set[j];
-      jtf_dq(ch, L.brace[k], L.fnd[j] * (pb.normals[k] * pb.P[k] - pb.friction_K[k] * kin_.slip_dir[k]),
+      const double Kc = pb.control_friction_K[k];  // the friction the controller believes
+      jtf_dq(ch, L.brace[k], L.fnd[j] * (pb.normals[k] * pb.P[k] - Kc * kin_.slip_dir[k]),
              -1.0, L.G);
-      L.dg.noalias() += (pb.friction_K[k] * L.fnd[j]) * (bt_.brace[k].J.transpose() * L.ds[k]);
+      L.dg.noalias() += (Kc * L.fnd[j]) * (bt_.brace[k].J.transpose() * L.ds[k]);
     }
     L.dg.middleCols(cq, n) += L.G;
     Minv.apply(L.dg, L.dz);  // (n, T)

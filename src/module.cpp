@@ -34,17 +34,24 @@ namespace bracing {
 namespace {
 
 // ------------------------------------------------------------------- the field table
-//! A size of a shape rule: 3, or one of the sizes of the module docstring of bracing/problem.py
-//! (n joints, p brace points, k payload schedule times, m placement payloads, N output times).
-enum class Dim { k3, n, p, k, m, N, none };
+//! A size of a shape rule: 3, 2 or 4, or one of the sizes of the module docstring of
+//! bracing/problem.py (n joints, p brace points, k payload schedule times, m placement payloads,
+//! w path waypoints, N output times).
+enum class Dim { k3, k2, k4, n, p, k, m, w, N, none };
+
+//! The fixed size of a rule (3, 2, 4), or -1.
+long fixed_size(Dim d) { return d == Dim::k3 ? 3 : d == Dim::k2 ? 2 : d == Dim::k4 ? 4 : -1; }
 
 const char* dim_name(Dim d) {
   switch (d) {
     case Dim::k3: return "3";
+    case Dim::k2: return "2";
+    case Dim::k4: return "4";
     case Dim::n: return "n";
     case Dim::p: return "p";
     case Dim::k: return "k";
     case Dim::m: return "m";
+    case Dim::w: return "w";
     case Dim::N: return "N";
     case Dim::none: break;
   }
@@ -66,7 +73,7 @@ struct Field {
 };
 
 //! Every field of bracing.problem.Problem, in its order. A size takes its value from the first
-//! array that has it (p from brace_fids, k from payload_schedule_t_s, m from
+//! array that has it (p from brace_fids, k from payload_schedule_t_s, w from target_t_s, m from
 //! placement_payload_kg, N from t_out) or from the integer that defines it (n); every later
 //! array must agree.
 const std::vector<Field>& fields() {
@@ -89,6 +96,7 @@ const std::vector<Field>& fields() {
       {"normals", {D::p, D::k3}, &Problem::normals},
       {"offsets", {D::p}, &Problem::offsets},
       {"friction_K", {D::p}, &Problem::friction_K},
+      {"control_friction_K", {D::p}, &Problem::control_friction_K},
       {"slip_width_mps", {}, &Problem::slip_width_mps},
       {"baumgarte_alpha", {}, &Problem::baumgarte_alpha},
       {"baumgarte_beta", {}, &Problem::baumgarte_beta},
@@ -97,6 +105,8 @@ const std::vector<Field>& fields() {
       {"circle_u_m", {D::k3}, &Problem::circle_u_m},
       {"circle_v_m", {D::k3}, &Problem::circle_v_m},
       {"circle_omega", {}, &Problem::circle_omega},
+      {"target_t_s", {D::w}, &Problem::target_t_s},
+      {"target_coeffs", {D::w, D::k4, D::k3}, &Problem::target_coeffs},
       {"hand_Kp", {D::k3, D::k3}, &Problem::hand_Kp},
       {"hand_Kd", {D::k3, D::k3}, &Problem::hand_Kd},
       {"brace_Kp", {D::p, D::k3, D::k3}, &Problem::brace_Kp},
@@ -110,6 +120,11 @@ const std::vector<Field>& fields() {
       {"current_loop_gain_V_per_A", {D::n}, &Problem::current_loop_gain_V_per_A},
       {"effort_limit_Nm", {D::n}, &Problem::effort_limit_Nm},
       {"voltage_limit_V", {D::n}, &Problem::voltage_limit_V},
+      {"limit_avoidance", {}, &Problem::limit_avoidance},
+      {"limit_gain", {D::n}, &Problem::limit_gain},
+      {"limit_lower", {D::n}, &Problem::limit_lower},
+      {"limit_upper", {D::n}, &Problem::limit_upper},
+      {"limit_margin", {D::n}, &Problem::limit_margin},
       {"lift_off_continue", {}, &Problem::lift_off_continue},
       {"lift_off_gap_m", {}, &Problem::lift_off_gap_m},
       {"estimator", {}, &Problem::estimator},
@@ -117,16 +132,31 @@ const std::vector<Field>& fields() {
       {"estimate_time_constant_s", {}, &Problem::estimate_time_constant_s},
       {"estimate_initial_kg", {}, &Problem::estimate_initial_kg},
       {"estimate_max_kg", {}, &Problem::estimate_max_kg},
+      {"current_noise_A", {}, &Problem::current_noise_A},
+      {"noise_seed", {}, &Problem::noise_seed},
+      {"noise_dt_s", {}, &Problem::noise_dt_s},
       {"online", {D::p}, &Problem::online},
       {"placement_payload_kg", {D::m}, &Problem::placement_payload_kg},
       {"placement_target_m", {D::p, D::m, D::k3}, &Problem::placement_target_m},
       {"placement_time_constant_s", {}, &Problem::placement_time_constant_s},
       {"placement_speed_mps", {}, &Problem::placement_speed_mps},
+      {"seek", {D::p}, &Problem::seek},
+      {"seek_directions", {D::p, D::k2, D::k3}, &Problem::seek_directions},
+      {"seek_replan_s", {}, &Problem::seek_replan_s},
+      {"seek_settle_s", {}, &Problem::seek_settle_s},
+      {"seek_window_s", {}, &Problem::seek_window_s},
+      {"seek_radius_max_m", {}, &Problem::seek_radius_max_m},
+      {"seek_radius_min_m", {}, &Problem::seek_radius_min_m},
+      {"seek_candidates", {}, &Problem::seek_candidates},
+      {"seek_replan_payload_kg", {}, &Problem::seek_replan_payload_kg},
+      {"seek_refresh_s", {}, &Problem::seek_refresh_s},
+      {"seek_range_m", {}, &Problem::seek_range_m},
       {"rtol", {}, &Problem::rtol},
       {"atol", {}, &Problem::atol},
       {"max_step_s", {}, &Problem::max_step_s},
       {"t_out", {D::N}, &Problem::t_out},
       {"theta0", {D::n}, &Problem::theta0},
+      {"current_from_command", {D::n}, &Problem::current_from_command},
   };
   return table;
 }
@@ -134,13 +164,14 @@ const std::vector<Field>& fields() {
 // ------------------------------------------------------------------- reading one field
 //! The sizes known so far (-1: not yet).
 struct Sizes {
-  long n = -1, p = -1, k = -1, m = -1, N = -1;
+  long n = -1, p = -1, k = -1, m = -1, w = -1, N = -1;
   long& of(Dim d) {
     switch (d) {
       case Dim::n: return n;
       case Dim::p: return p;
       case Dim::k: return k;
       case Dim::m: return m;
+      case Dim::w: return w;
       default: return N;
     }
   }
@@ -157,6 +188,7 @@ std::string shape_text(const std::vector<std::string>& dims) {
 template <class T>
 using Array = nb::ndarray<const T, nb::c_contig, nb::device::cpu>;
 
+
 //! The C-contiguous array of ``field`` with the field's shape: a known size must match, a new
 //! one is learnt; a one-line error otherwise.
 template <class T>
@@ -167,21 +199,21 @@ Array<T> array(nb::handle value, const Field& field, Sizes& sizes) {
   const std::vector<Dim>& rule = field.shape;
   bool ok = out.ndim() == rule.size();
   for (std::size_t k = 0; ok && k < rule.size(); ++k) {
-    const long want = rule[k] == Dim::k3 ? 3 : sizes.of(rule[k]);
+    const long want = fixed_size(rule[k]) > 0 ? fixed_size(rule[k]) : sizes.of(rule[k]);
     ok = want < 0 || static_cast<long>(out.shape(k)) == want;
   }
   if (!ok) {
     std::vector<std::string> got, expected;
     for (std::size_t k = 0; k < out.ndim(); ++k) got.push_back(std::to_string(out.shape(k)));
     for (const Dim d : rule) {
-      const long want = d == Dim::k3 ? 3 : sizes.of(d);
+      const long want = fixed_size(d) > 0 ? fixed_size(d) : sizes.of(d);
       expected.push_back(want < 0 ? dim_name(d) : std::to_string(want));
     }
     fail(std::string("problem.") + field.name + ": shape " + shape_text(got) + ", expected " +
          shape_text(expected));
   }
   for (std::size_t k = 0; k < rule.size(); ++k)
-    if (rule[k] != Dim::k3 && sizes.of(rule[k]) < 0)
+    if (fixed_size(rule[k]) < 0 && sizes.of(rule[k]) < 0)
       sizes.of(rule[k]) = static_cast<long>(out.shape(k));
   return out;
 }
@@ -355,6 +387,21 @@ nb::dict samples_dict(const Problem& pb, RunResult& res, double wall) {
     events.append(ev);
   }
   out["events"] = events;
+  nb::list plans;
+  for (const SeekPlan& pl : res.plans) {
+    nb::dict d;
+    d["t_s"] = pl.t_s;
+    d["brace"] = pl.brace;
+    d["direction"] = pl.direction;
+    d["payload_kg"] = pl.payload_kg;
+    d["offsets_m"] = pl.offsets_m;
+    d["costs_J"] = pl.costs_J;
+    d["step_m"] = pl.step_m;
+    d["goal_m"] = std::vector<double>{pl.goal_m[0], pl.goal_m[1], pl.goal_m[2]};
+    d["radius_m"] = pl.radius_m;
+    plans.append(d);
+  }
+  out["plans"] = plans;
   out["stop_reason"] = res.stop_reason.empty() ? nb::none() : nb::cast(res.stop_reason);
   out["stop_message"] = res.stop_message;
   out["steps"] = res.counters.steps;

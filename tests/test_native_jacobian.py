@@ -74,7 +74,7 @@ def _check(pb: Problem, contact: tuple[int, ...], control: tuple[int, ...], coun
     raw = native._native().probes
     nd, ny = probes.state_size(pb)
     n = pb.n
-    seen = {"clipped": 0, "states": 0}
+    seen: dict[str, Any] = {"clipped": 0, "states": 0, "linearizable": True}
 
     def rhs(t: float, y: np.ndarray) -> np.ndarray:
         o = raw.rhs(d, t, y, list(contact), list(control))
@@ -98,6 +98,9 @@ def _check(pb: Problem, contact: tuple[int, ...], control: tuple[int, ...], coun
     worst: dict[str, float] = {}
     for t, y in _states(pb, count, seed):
         exact = raw.linearize(d, t, y, list(contact), list(control))
+        if not exact["linearizable"]:   # its runs take finite differences (ClosedLoopOde)
+            seen["linearizable"] = False
+            break
         A = np.vstack([np.hstack([exact["J"], exact["ft"][:, None]]),
                        np.hstack([exact["Gz"], exact["dzdt"][:, None]])])
         # Richardson: (4 D(h/2) - D(h)) / 3 cancels the h^2 term of the central difference
@@ -129,10 +132,15 @@ def _sets(sim: Simulation, pb: Problem) -> list[tuple[tuple[int, ...], tuple[int
 
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_exact_jacobian_equals_finite_differences_on_every_scenario(name: str) -> None:
+    """Every scenario whose loop the exact Jacobian covers; the others are exactly those with
+    the posture term of the joint limits or noisy current sensors (their runs difference)."""
     sim, pb = _build(name)
+    uncovered = bool(pb.limit_avoidance) or pb.current_noise_A > 0
     for contact, control in _sets(sim, pb):
-        worst = _check(pb, contact, control, count=2, seed=len(name))["worst"]
-        assert max(worst.values()) < 1e-6, (name, contact, worst)
+        seen = _check(pb, contact, control, count=2, seed=len(name))
+        assert seen["linearizable"] is not uncovered, name
+        if not uncovered:
+            assert max(seen["worst"].values()) < 1e-6, (name, contact, seen["worst"])
 
 
 VARIANTS = {
@@ -156,6 +164,11 @@ VARIANTS = {
                                      "numerics.baumgarte_alpha=10", "numerics.baumgarte_beta=35",
                                      "payload_kg=0.6"), None),
     "ur5 (inertia-weighted) with a payload": (("ur5_table_braced", "payload_kg=0.5"), None),
+    "fig4 braced, the controller believes K = 0.3 (the plant's 0.1)":
+        (("fig4_braced", "braces.0.controller_friction_K=0.3"), None),
+    "the ur5 square (a waypoint path)": (("ur5_table_square",), None),
+    "seek_case_a, the seek's goal away from its target":
+        (("seek_case_a", "estimator.enabled=false", "payload_kg=0.6"), None),
 }
 
 
@@ -271,3 +284,17 @@ def test_runs_with_the_exact_jacobian_equal_runs_with_finite_differences(
     e1, e2 = exact.energy_in[-1].sum(), fd.energy_in[-1].sum()
     assert abs(e1 / e2 - 1) < 1e-8
     assert exact.evaluations < 0.6 * fd.evaluations
+
+
+@pytest.mark.parametrize("args", [("panda_table_free", "limit_avoidance.enabled=true",
+                                   "duration_s=2"),
+                                  ("fig4_braced", "sensors.current_noise_A=0.5", "duration_s=2")],
+                         ids=["limit avoidance", "sensor noise"])
+def test_loops_the_exact_jacobian_does_not_cover_run_on_finite_differences(
+        args: tuple[str, ...]) -> None:
+    """The posture term and the sensors' noise are not in ClosedLoop::linearize: their runs take
+    the finite-difference route whatever the option, the same numbers bit for bit."""
+    _, pb = _build(*args)
+    exact, fd = native.run(pb), native.run(pb, jacobian="fd")
+    assert exact.steps == fd.steps and exact.evaluations == fd.evaluations
+    np.testing.assert_array_equal(exact.energy_in, fd.energy_in)

@@ -2,10 +2,11 @@
 examples are all run by a test, so none can rot again").
 
 The commands of the README's ``bash`` blocks run in order, in a fresh folder (the user's working
-folder: ``maps/`` of the checkout is linked there, ``my_arm.urdf`` is a URDF with other frame names
-and no payload frame, as the README's own-URDF line assumes), with ``.venv/bin/bracing`` the
-installed command; ``make reproduce`` runs as the command it stands for. ``--serve`` is started,
-its URL read and stopped with Ctrl-C. The ``python`` block runs last, in the same folder.
+folder, without the checkout's ``maps/``: packaged maps are found by name; ``my_arm.urdf`` is a
+URDF with other frame names and no payload frame, as the README's own-URDF lines assume), with
+``.venv/bin/bracing`` the installed command; ``make reproduce`` runs as the command it stands
+for. ``--serve`` is started, its URL read and stopped with Ctrl-C. The ``python`` block runs
+last, in the same folder.
 """
 
 from __future__ import annotations
@@ -58,7 +59,6 @@ def test_the_readme_has_its_two_commands_first() -> None:
 
 @pytest.mark.slow
 def test_every_readme_example_runs_as_written(tmp_path: Path) -> None:
-    (tmp_path / "maps").symlink_to(REPO / "maps")
     _my_arm(tmp_path / "my_arm.urdf")
     ran = 0
     printed: dict[str, str] = {}   # a command's line -> its stdout
@@ -150,6 +150,15 @@ def _figures_are_this_runs(results: Path, printed: dict[str, str]) -> None:
     want += [f"**{100 * online['saving_vs_best_fixed']:.1f} % saving**",
              f"within {100 * online['estimate_relative_error_from_2s_after_pickup']:.1f} %",
              f"<= {online['max_fn_error_after_1s_N']:.2f} N"]
+    seek = data["beyond"]["seek"]
+    for case in ("0.6 kg from 0.40 m", "1.2 kg from 0.40 m"):
+        c = seek["cases"][case]
+        want += [f"{c['final_target_m']:.4f} m", f"({c['optimum_m']:.4f} m)" if case[0] == "1"
+                 else f"{c['optimum_m']:.4f} m)", f"{c['energy_last_30s_J']:,.0f} J against "
+                 f"{c['fixed_energy_last_30s_J']:,.0f} J"]
+    want += [f"the seek: {online['energy_J']['seek']:,.0f} J",
+             f"**{100 * seek['pickup_saving_vs_best_fixed']:.1f} % below the better fixed brace**",
+             f"the map is {100 * (seek['pickup_over_map'] - 1):.1f} % better"]
     cell = _optimized(printed, "fig16_base", "braces.0.target_m.0")
     want += [f"{next(iter(cell['best'].values())):.4f} m",
              f"E* {cell['objective_value']:,.0f} J in {cell['evaluations']} runs"]

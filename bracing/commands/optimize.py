@@ -10,10 +10,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 from typing import Any
 
-from bracing.commands.args import overrides_of, positive_int
-from bracing.errors import InvalidParameter
+from bracing.commands.args import add_robot_flags, positive_int, scenario_overrides
+from bracing.errors import InvalidParameter, ScenarioError
 
 _OBJECTIVE_HELP = (
     "a numeric summary key to minimise (default energy_after_3s_J, E* of Eq. 35 [J]), "
@@ -65,6 +66,7 @@ def register(subparsers: Any) -> None:
                         "file, or a PNG bracing wrote)")
     p.add_argument("--json", action="store_true",
                    help="print best, objective_value, evaluations and history as JSON")
+    add_robot_flags(p)
     add_executor_arguments(p)
     p.set_defaults(func=run)
 
@@ -106,7 +108,7 @@ def run(args: argparse.Namespace) -> int:
     )
 
     variables = [parse_vary(text) for text in args.vary]
-    overrides = overrides_of(args.overrides)
+    overrides = scenario_overrides(args, args.scenario)
     weight = _weight(args.weight)
     is_pareto = args.objective == PARETO
     objective = None if is_pareto else Objective(args.objective, weight)
@@ -159,9 +161,14 @@ def run(args: argparse.Namespace) -> int:
                       engine=args.engine, executor=executor, settings=settings,
                       progress=progress, check=False)
     if result.best is None:
+        bad_input = result.input_error()
+        if bad_input is not None:   # the scenario's own error, not a property of the range
+            raise ScenarioError(bad_input)
         raise NoFeasiblePoint(
             f"--vary: no feasible point among {result.evaluations} runs "
             f"({result.infeasible_summary()}); move or widen the range")
+    for line in result.bound_warnings():
+        sys.stderr.write(f"bracing: warning: {line}\n")
     if args.json:
         print(json.dumps(result.to_dict(), indent=2))
         return 0
@@ -169,7 +176,11 @@ def run(args: argparse.Namespace) -> int:
     width = max(len(k) for k in best)
     print(f"optimum of {result.objective.label} ({result.evaluations} runs, "
           f"{sum(1 for e in result.history if not e.feasible)} infeasible; {result.message}):")
+    side_of = {key: side for v, side in zip(result.variables, result.at_bound().values(),
+                                            strict=True) for key in v.keys}
     for key, value in best.items():
-        print(f"  {key:<{width}} = {value:.6g}")
+        side = side_of.get(key)
+        mark = "" if side is None else f"   (on the {'lower' if side == 'lo' else 'upper'} bound)"
+        print(f"  {key:<{width}} = {value:.6g}{mark}")
     print(f"  {result.objective.name} = {result.best.objective:.6g}")
     return 0

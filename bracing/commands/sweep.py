@@ -17,7 +17,7 @@ from collections import Counter
 from collections.abc import Sequence
 from typing import Any
 
-from bracing.commands.args import overrides_of, positive_int
+from bracing.commands.args import add_robot_flags, positive_int, scenario_overrides
 from bracing.engines import ENGINES
 from bracing.errors import InvalidParameter, printable
 from bracing.sweep import (
@@ -50,11 +50,12 @@ brace position with the least bracing energy E* (Eq. 35).
 
 Each finished point is appended to the CSV file --out at once (columns key, yd2_m, yc_m, zc_m,
 payload_kg, status, reason, E_star_J, E_total_J, rms_hand_error_m, mean_fn_N, wall_time_s); a
-point that cannot run is kept with its status (unreachable, flat, painleve, lift_off, diverged,
-error) and reason. Rerunning the same command resumes: finished points are not run again and
-new grid values are added. Next to the CSV, FILE.csv.provenance.json records what produced it
-(scenario after --set, robot and its URDF hash, engine, bracing version); a rerun with other
-settings is refused, so use another --out for them. --out must be a new or empty file or a
+point that cannot run is kept with its status (unreachable, singular, bad_input, flat,
+painleve, lift_off, diverged, a limit kind with limits = "stop", error) and reason. Rerunning
+the same command resumes: finished points are not run again and new grid values are added.
+Next to the CSV, FILE.csv.provenance.json records what produced it (scenario after --set, robot
+and its URDF hash, engine, bracing version); a rerun with other settings is refused, so use
+another --out for them. --out must be a new or empty file or a
 store that a sweep wrote (its header and record); anything else (a user's file, a folder, a
 device, a FIFO) is refused and left as it is. In Python, bracing.sweep.load(FILE.csv) gives the
 rows as a pandas DataFrame.
@@ -145,6 +146,7 @@ def register(subparsers: Any) -> None:
         action="store_true",
         help="run again the points stored with status 'error'",
     )
+    add_robot_flags(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
 
@@ -197,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
     if workers is not None and scheduler is not None:
         raise InvalidParameter("--workers: applies to local processes only, not with --scheduler")
     connect_timeout_s = _timeout(args.connect_timeout)
-    overrides = overrides_of(args.overrides)
+    overrides = scenario_overrides(args, args.scenario)
     points = grid(yd2, centers, payloads)
     check_store(args.out, "--out")   # before anything runs: a user's file is never touched
 

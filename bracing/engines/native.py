@@ -106,6 +106,7 @@ def _samples(out: dict[str, Any]) -> Samples:
         constraint=out["constraint"], energy_in=out["energy_in"], losses=out["losses"],
         payload_kg=out["payload_kg"], payload_est_kg=out["payload_est_kg"],
         brace_target=out["brace_target"], events=list(out["events"]),
+        plans=[dict(p) for p in out["plans"]],
         stop_reason=out["stop_reason"], stop_message=out["stop_message"],
         steps=int(out["steps"]), rejected=int(out["rejected"]),
         evaluations=int(out["evaluations"]), jacobians=int(out["jacobians"]),

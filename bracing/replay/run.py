@@ -12,7 +12,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -59,11 +59,16 @@ class ReplayRun:
         target_center: centre of the target circle in the world [m], shape (3,).
         target_radius_m: radius of the target circle [m].
         target_normal: unit normal of the circle's plane, shape (3,).
+        target_path: the reference r_d(t) of a target that is not a circle (waypoints, a CSV
+            file) at the sample times [m], shape (N, 3), drawn instead of the circle; None for a
+            circle.
         mode: ``"braced"``, ``"free"`` or ``""`` (unknown).
         brace_offsets_m: per brace, the brace point in its frame [m], shape (3,); default: the
             frame origins (empty tuple).
         hand_point_m: the hand point in the hand frame [m] (a stylus tip), shape (3,).
         locked_joints: joints the run held at their neutral value (removed from q).
+        brace_targets: the brace targets that move (online or seek placement) [m], shape
+            (N, b, 3), NaN for a brace whose target does not move; empty: none moves.
     """
 
     label: str
@@ -82,9 +87,18 @@ class ReplayRun:
     brace_offsets_m: tuple[np.ndarray, ...] = ()
     hand_point_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     locked_joints: tuple[str, ...] = ()
+    brace_targets: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 3)))
+    target_path: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         put = object.__setattr__
+        if self.target_path is not None:
+            path = np.asarray(self.target_path, dtype=float)
+            if path.ndim != 2 or path.shape[1] != 3 or len(path) == 0 or \
+                    not np.all(np.isfinite(path)):
+                raise InvalidParameter(f"target_path: run '{self.label}' needs finite points "
+                                       f"of shape (M, 3), got {np.shape(self.target_path)}")
+            put(self, "target_path", path)
         put(self, "hand_point_m", _vec(self.hand_point_m, 3, "hand_point_m"))
         put(self, "locked_joints", tuple(str(j) for j in self.locked_joints))
         t = np.asarray(self.t, dtype=float).reshape(-1)
@@ -119,6 +133,11 @@ class ReplayRun:
             raise InvalidParameter(f"brace_offsets_m: run '{self.label}' needs one offset per "
                                    f"brace frame ({len(frames)}), got {len(offsets)}")
         put(self, "brace_offsets_m", offsets)
+        targets = np.asarray(self.brace_targets, dtype=float)
+        if targets.size and targets.shape != (t.size, len(frames), 3):
+            raise InvalidParameter(f"brace_targets: run '{self.label}' needs shape ({t.size}, "
+                                   f"{len(frames)}, 3) or none, got {np.shape(self.brace_targets)}")
+        put(self, "brace_targets", targets if targets.size else np.zeros((0, len(frames), 3)))
         put(self, "t", t)
         put(self, "q", q)
         put(self, "fn", fn)
@@ -184,37 +203,23 @@ class ReplayRun:
             raise ReplayError(f"replay: {ts_path} has no column 'q1'")
         if "t" not in cols:
             raise ReplayError(f"replay: {ts_path} has no column 't'")
-        braces = get("braces")
-        if not isinstance(braces, list):
-            raise ReplayError(f"replay: {sc_path} field 'braces' must be a list")
-        frames, surfaces, offsets = [], [], []
-        for j, brace in enumerate(braces):
-            if not isinstance(brace, dict):
-                raise ReplayError(f"replay: {sc_path} field 'braces[{j}]' must be an object")
-            # a brace point is a frame, or a point point_m [m] in a link's frame
-            frame = brace.get("frame") if brace.get("frame") is not None else brace.get("link")
-            offset = brace.get("offset_m", brace.get("surface_offset_m"))  # both spellings
-            for key, value in (("frame", frame), ("normal", brace.get("normal")),
-                               ("offset_m", offset)):
-                if value is None:
-                    raise ReplayError(f"replay: {sc_path} has no field 'braces[{j}].{key}'")
-            frames.append(str(frame))
-            normal = numbers(f"braces[{j}].normal", brace["normal"], (3,))
-            surfaces.append((normal, float(numbers(f"braces[{j}].offset_m", offset, (1,))[0])))
-            point = brace.get("point_m")   # the point in the frame (or link) [m]
-            offsets.append(np.zeros(3) if point is None else
-                           numbers(f"braces[{j}].point_m", point, (3,)))
+        frames, surfaces, offsets = _brace_points(sc_path, get("braces"), numbers)
         p = _count_columns(cols, "fn")
+        if p == 0 and mode_of(sc) == "free" and frames and not (
+                "brace1_x" in cols or "elbow_y" in cols):
+            # a free run whose robot lacks the scenario's brace points ran without them (the
+            # time series records no brace point): it is replayed without them too
+            frames, surfaces, offsets = [], [], []
         if p not in (0, len(frames)):
             raise ReplayError(f"replay: {ts_path} has {p} columns fn1..fn{p} but {sc_path} lists "
                               f"{len(frames)} braces")
-        center = numbers("target.center_m", get("target.center_m"), (2, 3))
-        normal = np.array([1.0, 0.0, 0.0])
-        if center.size == 2:
-            center = np.array([0.0, center[0], center[1]])
-        elif "normal" in get("target"):
-            normal = numbers("target.normal", get("target.normal"), (3,))
-        name, mode = str(get("name")), str(sc.get("mode", ""))
+        center, normal, radius, drawn = _target(get, numbers, cols, ts_path)
+        name, mode = str(get("name")), mode_of(sc)
+        # the moving brace targets (online or seek placement): brace<j>_target_{x,y,z}
+        moving = [j for j in range(len(frames)) if f"brace{j + 1}_target_x" in cols]
+        targets = np.full((cols["t"].size, len(frames), 3), np.nan)
+        for j in moving:
+            targets[:, j] = np.stack([cols[f"brace{j + 1}_target_{a}"] for a in "xyz"], axis=1)
         try:
             return cls(
                 label=label if label is not None else (f"{name} ({mode})" if mode else name),
@@ -228,16 +233,83 @@ class ReplayRun:
                 surfaces=tuple(surfaces),
                 hand_frame=str(get("hand_frame")),
                 target_center=center,
-                target_radius_m=float(numbers("target.radius_m", get("target.radius_m"), (1,))[0]),
+                target_radius_m=radius,
                 target_normal=normal,
                 mode=mode,
                 brace_offsets_m=tuple(offsets),
                 hand_point_m=numbers("hand.point_m", (sc.get("hand") or {}).get(
                     "point_m", (0.0, 0.0, 0.0)), (3,)),
                 locked_joints=tuple(sc.get("locked_joints") or ()),
+                brace_targets=targets if moving else np.zeros((0, len(frames), 3)),
+                target_path=drawn,
             )
         except InvalidParameter as exc:
             raise ReplayError(f"replay: {folder}: {exc}") from None
+
+
+def _brace_points(sc_path: Path, braces: Any, numbers: Any
+                  ) -> tuple[list[str], list[tuple[np.ndarray, float]], list[np.ndarray]]:
+    """The brace points of a run's scenario.json ``braces``: their frames (or links), surfaces
+    (unit normal, offset [m]) and points in their frames [m]."""
+    if not isinstance(braces, list):
+        raise ReplayError(f"replay: {sc_path} field 'braces' must be a list")
+    frames: list[str] = []
+    surfaces: list[tuple[np.ndarray, float]] = []
+    offsets: list[np.ndarray] = []
+    for j, brace in enumerate(braces):
+        if not isinstance(brace, dict):
+            raise ReplayError(f"replay: {sc_path} field 'braces[{j}]' must be an object")
+        # a brace point is a frame, or a point point_m [m] in a link's frame
+        frame = brace.get("frame") if brace.get("frame") is not None else brace.get("link")
+        offset = brace.get("offset_m", brace.get("surface_offset_m"))  # both spellings
+        for key, value in (("frame", frame), ("normal", brace.get("normal")),
+                           ("offset_m", offset)):
+            if value is None:
+                raise ReplayError(f"replay: {sc_path} has no field 'braces[{j}].{key}'")
+        frames.append(str(frame))
+        normal = numbers(f"braces[{j}].normal", brace["normal"], (3,))
+        surfaces.append((normal, float(numbers(f"braces[{j}].offset_m", offset, (1,))[0])))
+        point = brace.get("point_m")   # the point in the frame (or link) [m]
+        offsets.append(np.zeros(3) if point is None else
+                       numbers(f"braces[{j}].point_m", point, (3,)))
+    return frames, surfaces, offsets
+
+
+def mode_of(scenario: dict[str, Any]) -> str:
+    """The ``mode`` field of a run's scenario.json, or "" when it has none."""
+    return str(scenario.get("mode", ""))
+
+
+def _target(get: Callable[[str], Any], numbers: Callable[[str, Any, tuple[int, ...]], np.ndarray],
+            cols: dict[str, np.ndarray], ts_path: Path
+            ) -> tuple[np.ndarray, np.ndarray, float, np.ndarray | None]:
+    """(centre (3,) [m], normal (3,), radius [m], the reference's path or None) of a run's
+    target, read by ``get`` and checked by ``numbers`` (:meth:`ReplayRun.from_output_dir`'s): a
+    circle's fields, or a path's reference (centre: the middle of its box, radius 0)."""
+    center = numbers("target.center_m", get("target.center_m"), (2, 3))
+    normal = np.array([1.0, 0.0, 0.0])
+    if center.size == 2:
+        center = np.array([0.0, center[0], center[1]])
+    elif "normal" in get("target"):
+        normal = numbers("target.normal", get("target.normal"), (3,))
+    radius = float(numbers("target.radius_m", get("target.radius_m"), (1,))[0])
+    drawn = _reference_path(get("target"), cols, ts_path)
+    if drawn is not None:
+        center, radius = 0.5 * (drawn.min(axis=0) + drawn.max(axis=0)), 0.0
+    return center, normal, radius, drawn
+
+
+def _reference_path(target: Any, cols: dict[str, np.ndarray], ts_path: Path
+                    ) -> np.ndarray | None:
+    """The reference r_d(t) (N, 3) [m] of a target that is not a circle (``target.kind``
+    waypoints or csv), from the time series' hand_x_d, hand_y_d, hand_z_d; None for a circle."""
+    if not isinstance(target, dict) or target.get("kind", "circle") == "circle":
+        return None
+    missing = [c for c in ("hand_x_d", "hand_y_d", "hand_z_d") if c not in cols]
+    if missing:
+        raise ReplayError(f"replay: {ts_path} has no column '{missing[0]}' (the reference of "
+                          "a path target)")
+    return np.stack([cols["hand_x_d"], cols["hand_y_d"], cols["hand_z_d"]], axis=1)
 
 
 def _count_columns(cols: dict[str, np.ndarray], prefix: str) -> int:

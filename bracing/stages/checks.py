@@ -2,9 +2,11 @@
 run with a one-line error that names the scenario field (:mod:`bracing.errors`).
 
 In the order a run meets them: the per-joint lists against the robot's joints, the braced mode
-against the brace points, the drives' voltage limit, the online braces' placement source, the
-brace surfaces (before the initial pose), the initial brace (after it) and the reach of the
-target circle.
+against the brace points and its desired forces, the drives' voltage limit, the online braces'
+placement source, the brace surfaces (before the initial pose), the initial brace (after it)
+and the reach of the target circle. What a run accepts but does not use (an ``initial_m``
+that ``initial_q_rad`` overrules) is a warning instead, one line each
+(:func:`initial_point_warnings`).
 """
 
 from __future__ import annotations
@@ -15,6 +17,7 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
+from bracing.control import CircleTarget
 from bracing.errors import ScenarioError, SingularBrace, UnreachableError
 from bracing.ik import chain_reach
 from bracing.model import LWA, ParsedRobot, RobotModel
@@ -26,6 +29,7 @@ def check_joint_lists(sc: Scenario, robot: ParsedRobot | RobotModel) -> None:
     """Every per-joint list of the scenario has one value per joint of the robot; else one error
     that names them all (a scenario written for another arm, run with ``--robot``)."""
     fields = [(f"motor.{f.name}", getattr(sc.motor, f.name)) for f in dataclasses.fields(sc.motor)]
+    fields += [("limit_avoidance.gain", sc.limit_avoidance.gain)]
     fields += [("ik_seed_q_rad", sc.ik_seed_q_rad), ("initial_q_rad", sc.initial_q_rad)]
     wrong = [(name, v) for name, v in fields
              if isinstance(v, (tuple, list)) and len(v) not in (0, robot.n)]
@@ -49,6 +53,44 @@ def check_mode(sc: Scenario, robot: RobotModel) -> bool:
     return sc.mode == "braced" and robot.p > 0
 
 
+def check_brace_forces(sc: Scenario, robot: RobotModel) -> None:
+    """A braced run's desired brace forces f_nd (Eq. 28) push on their surfaces: f_nd > 0 N (a
+    contact force is f_n >= 0; asking for f_n <= 0 drives the brace into a lift-off)."""
+    for k, b in enumerate(sc.braces[:robot.p]):
+        if not b.fn_desired_N > 0:
+            raise ScenarioError(
+                f"braces[{k}].fn_desired_N: must be > 0 N, got {b.fn_desired_N:g}: the brace "
+                "force pushes on the surface (f_n >= 0), so asking for <= 0 N lifts it off")
+
+
+def initial_point_warnings(sc: Scenario, robot: RobotModel, geometry: Geometry,
+                           q0: np.ndarray, tol_m: float = 1e-6) -> list[str]:
+    """With ``initial_q_rad`` given, the ``braces.N.initial_m`` and ``hand.initial_m`` that
+    disagree with it (by more than ``tol_m`` [m]): one line each, saying that the run starts
+    at ``initial_q_rad`` (these fields place the arm only when the inverse kinematics does)."""
+    if not sc.initial_q_rad:
+        return []
+    q = robot.q_of(q0)
+    fields = [(f"braces[{k}].initial_m", b.initial_m, fid, f"brace point "
+               f"'{robot.brace_specs[k].label}'")
+              for k, (b, fid) in enumerate(zip(sc.braces, robot.brace_fids, strict=False))
+              if b.initial_m is not None]
+    fields.append(("hand.initial_m", sc.hand.initial_m, robot.hand_fid, "the hand"))
+    out = []
+    for name, given, fid, what in fields:
+        at = robot.frame_position(q, fid)
+        try:
+            off = float(np.linalg.norm(geometry.world_point(given, name, fid) - at))
+        except ScenarioError as exc:
+            out.append(f"{name} is not used: the run starts at initial_q_rad ({exc})")
+            continue
+        if off > tol_m:
+            out.append(f"{name} {list(given)} is {off:.4g} m from {what} at initial_q_rad "
+                       f"({geometry.shown(at)}); the run starts at initial_q_rad (give "
+                       "initial_q_rad = [] to place the arm by inverse kinematics instead)")
+    return out
+
+
 def per_joint(given: Any, n: int, field: str, allowed: str, ok: Any) -> np.ndarray:
     """A number or n numbers as (n,), each passing ``ok``; else one error naming ``field``."""
     arr = np.asarray(given, dtype=float)
@@ -70,6 +112,12 @@ def current_gain(sc: Scenario, n: int) -> np.ndarray:
     """The current loop's gain (n,) [V/A] (0: the voltage law of Eq. 25)."""
     return per_joint(sc.motor.current_loop_gain_V_per_A, n, "motor.current_loop_gain_V_per_A",
                      ">= 0 V/A", lambda a: a >= 0)
+
+
+def limit_avoidance(sc: Scenario, n: int) -> np.ndarray:
+    """K_j (n,) [N·m or N] of the joint-limit avoidance (``limit_avoidance.gain``)."""
+    return per_joint(sc.limit_avoidance.gain, n, "limit_avoidance.gain", "> 0 (N·m or N)",
+                     lambda a: a > 0)
 
 
 def check_online(sc: Scenario, robot: RobotModel) -> None:
@@ -141,9 +189,10 @@ def _ancestors(model: pin.Model, joint: int) -> list[int]:
 
 
 def check_reach(robot: RobotModel, task: Task, geometry: Geometry, braced: bool) -> None:
-    """Refuse a target circle whose far side the hand cannot reach: from the last brace
-    point on the hand's chain (at its target), or from the first joint of a free arm."""
-    circle, model = task.circle, robot.model
+    """Refuse a target circle whose far side the hand cannot reach (a path: a point of it),
+    from the last brace point on the hand's chain (at its target), or from the first joint of
+    a free arm."""
+    circle, model = task.target, robot.model
     start_fid, start = None, None
     if braced:
         hand_chain = set(_ancestors(model, model.frames[robot.hand_fid].parentJoint))
@@ -163,8 +212,15 @@ def check_reach(robot: RobotModel, task: Task, geometry: Geometry, braced: bool)
         label = robot.brace_specs[robot.brace_fids.index(start_fid)].label
         where = f"brace point '{label}' at {geometry.shown(start)}"
     reach = chain_reach(robot, start_fid, robot.hand_fid)
-    far = float(np.max(np.linalg.norm(circle.points() - start, axis=1)))
-    if far > reach + 1e-9:
+    points = circle.points()
+    dist = np.linalg.norm(points - start, axis=1)
+    far = float(np.max(dist))
+    if far > reach + 1e-9 and isinstance(circle, CircleTarget):
         raise UnreachableError(
             f"target: the circle (radius {circle.radius_m:g} m) is out of reach: its far "
             f"side is {far:.3f} m from {where}, the links to the hand reach {reach:.3f} m")
+    if far > reach + 1e-9:
+        worst = geometry.shown(points[int(np.argmax(dist))])
+        raise UnreachableError(
+            f"target: the path is out of reach: its point {worst} is {far:.3f} m from "
+            f"{where}, the links to the hand reach {reach:.3f} m")
