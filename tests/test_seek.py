@@ -224,7 +224,7 @@ def test_case_a_settles_near_the_optimum_of_bracing_optimize(case: str) -> None:
 def test_pickup_online_seeks_against_the_map_and_the_fixed_braces() -> None:
     """The 1 kg pick-up of pickup_online with seek instead of the map, over 30 s and 120 s:
     cheaper than either fixed brace; the map is better by less than 5 % at 30 s (measured
-    2.9 %) and 1 % at 120 s (0.6 %), all of it in the 20 s after the pick-up (the map reads
+    3.0 %) and 1 % at 120 s (0.6 %), all of it in the 20 s after the pick-up (the map reads
     the optimum for the estimate at once, the seek searches for it: ~0.5 s later, two
     plans); from 30 s on the seek costs no more than the map (it holds the steady optimum,
     the map the E* one)."""
@@ -240,7 +240,16 @@ def test_pickup_online_seeks_against_the_map_and_the_fixed_braces() -> None:
         assert e["map"] < s < (1.05 if T == 30.0 else 1.01) * e["map"], (T, s, e)
     assert _energy(seek, 30.0, 120.0) <= 1.001 * _energy(runs["map"], 30.0, 120.0)
     assert np.nanmax(np.abs(seek.constraint)) < 1e-9
-    assert np.abs(seek.fn[seek.t >= 1.0, 0] - 30.0).max() < 2.0
+    # pickup_online's 48 V supply (row 64): the seek's first move after the pick-up asks joint 2
+    # for more for ~20 ms (its moves do not know the supply), and only then does f_n leave
+    # f_nd by more than 2 N (measured 8.9 N at 10.51 s); without the supply 1.3 N at most
+    err = np.abs(seek.fn[:, 0] - 30.0)
+    clipped = seek.t[np.isclose(np.abs(seek.v), 48.0, rtol=0, atol=1e-9).any(axis=1)]
+    for t in seek.t[(seek.t >= 1.0) & (err > 2.0)]:
+        assert np.any((clipped <= t + 1e-9) & (clipped >= t - 0.1)), t
+    free = _run("pickup_online", "braces.0.placement=seek", 'limits="report"',
+                "motor.voltage_limit_V=null")
+    assert np.abs(free.fn[free.t >= 1.0, 0] - 30.0).max() < 2.0
 
 
 @pytest.mark.slow

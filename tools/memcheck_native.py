@@ -7,9 +7,9 @@ Runs: fig4 braced and free; lift-off with "continue" and with "stop"; a Painleve
 braces; the UR5 (a spatial arm, weighted inverse); the Panda (locked joints); the online brace
 with the estimator and a payload step; saturation at voltage limits, with a current loop; the
 free law with gravity compensation; a waypoint path; the posture term of the joint limits
-(free and braced) and a start with the currents of the command; every debug entry point of bracing._native.probes (rhs,
-jacobian, impact, body_terms, ode_test); a bad input that the core refuses and a dict with a key
-the binding's table does not know. Prints one line per case.
+(free and braced) and a start with the currents of the command; every debug entry point of
+bracing._native.probes (rhs, jacobian, impact, body_terms, ode_test); a bad input that the core
+refuses and a dict with a key the binding's table does not know. Prints one line per case.
 """
 
 from __future__ import annotations
