@@ -382,3 +382,12 @@ def test_the_replay_shows_the_moving_target(tmp_path: Any) -> None:
     assert len(got) == 31 and np.abs(got - want).max() < 1e-6
     assert got[-1, 1] - got[0, 1] > 0.1                     # it moved out along the floor
     assert f"/meshcat/{fixed_root}/brace_target_0" not in tracks
+
+
+def test_a_seek_needs_a_circle_target() -> None:
+    """The seek scores its predictions over whole circle periods: a waypoint path has none, and
+    a seek on it is refused in one line naming the field."""
+    from bracing.errors import ScenarioError
+
+    with pytest.raises(ScenarioError, match=r"braces\[0\]\.placement: 'seek' .* 'waypoints'"):
+        Simulation(load_scenario("ur5_table_square", ["braces.0.placement=seek"])).problem()
