@@ -7,7 +7,8 @@ Runs: fig4 braced and free; lift-off with "continue" and with "stop"; a Painleve
 braces; the UR5 (a spatial arm, weighted inverse); the Panda (locked joints); the online brace
 with the estimator and a payload step; saturation at voltage limits, with a current loop; the
 free law with gravity compensation; a waypoint path; the posture term of the joint limits
-(free and braced) and a start with the currents of the command; a 12-link chain (the inverse of
+(free and braced) and a start with the currents of the command; the seek's plans and
+predictions; noisy current sensors and a believed friction; a 12-link chain (the inverse of
 M above the unrolled sizes); the finite-difference Jacobian of the route before; run_many on two
 threads; every debug entry point of bracing._native.probes (rhs, jacobian, linearize,
 derivative_terms, impact, body_terms, ode_test); a bad input that the core refuses and a dict
@@ -49,6 +50,9 @@ CASES: list[tuple[str, list[str]]] = [
                           "limit_avoidance.margin=0.5"]),   # the posture term, in its bands
     ("fig4_braced", ["duration_s=0.3", 'motor.initial_current="command"',
                      "limit_avoidance.enabled=true", "limit_avoidance.margin=0.5"]),
+    ("seek_case_a", ["duration_s=1.0", "placement.settle_s=0.5"]),   # plans and predictions
+    ("fig4_braced", ["duration_s=0.3", "sensors.current_noise_A=0.5",
+                     "braces.0.controller_friction_K=0.3"]),   # noise, the believed friction
 ]
 
 
