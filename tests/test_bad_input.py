@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import check_one_line_error, run_cli
 
 from bracing.arms import planar_arm_urdf
 from bracing.cli import main
@@ -96,30 +97,8 @@ CASES: dict[str, tuple[list[str], list[str]]] = {
 }
 
 
-def run_cli(argv: list[str], capfd: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    """Run ``bracing`` in this process: (exit status, stdout, stderr at the file descriptors)."""
-    capfd.readouterr()
-    try:
-        rc = main(argv)
-    except SystemExit as exc:           # argparse-level errors
-        rc = int(exc.code or 0)
-    out, err = capfd.readouterr()
-    return rc, out, err
 
 
-def _check_one_line_error(rc: int, out: str, err: str, must: list[str], out_dir: Path) -> str:
-    lines = err.strip().splitlines()
-    assert "Traceback" not in err, err
-    assert rc == 2, f"exit status {rc}, stderr {err!r}"
-    assert len(lines) == 1, f"stderr is not one line: {err!r}"
-    line = lines[0]
-    assert line.startswith("bracing: error: "), line
-    for s in must:
-        assert s in line, f"{s!r} not in {line!r}"
-    assert not out_dir.exists(), "an output folder was left behind"
-    assert not list(out_dir.parent.glob(f".{out_dir.name}*")), "a temporary folder was left behind"
-    assert "energy_J" not in out
-    return line
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -132,7 +111,7 @@ def test_cli_refuses_bad_input(case: str, tmp_path: Path, capfd: pytest.CaptureF
     for s in sets:
         argv += ["--set", s.format(**files)]
     rc, out, err = run_cli(argv, capfd)
-    line = _check_one_line_error(rc, out, err, must, out_dir)
+    line = check_one_line_error(rc, out, err, must, out_dir)
     print(line)
 
 
@@ -141,7 +120,7 @@ def test_cli_refuses_an_unknown_scenario(tmp_path: Path, capfd: pytest.CaptureFi
     capfd.readouterr()
     rc = main(["simulate", "no_such_scenario", "--quiet", "--out", str(tmp_path / "out")])
     out, err = capfd.readouterr()
-    line = _check_one_line_error(rc, out, err, ["scenario", "no_such_scenario", "fig4_braced"],
+    line = check_one_line_error(rc, out, err, ["scenario", "no_such_scenario", "fig4_braced"],
                                  tmp_path / "out")
     print(line)
 
@@ -157,7 +136,7 @@ def test_installed_command_refuses_bad_input(case: str, tmp_path: Path) -> None:
     for s in sets:
         argv += ["--set", s.format(**files)]
     proc = subprocess.run(argv, capture_output=True, text=True, timeout=120)
-    _check_one_line_error(proc.returncode, proc.stdout, proc.stderr, must, out_dir)
+    check_one_line_error(proc.returncode, proc.stdout, proc.stderr, must, out_dir)
 
 
 def test_installed_command_refuses_an_absurd_duration(tmp_path: Path) -> None:
@@ -165,7 +144,7 @@ def test_installed_command_refuses_an_absurd_duration(tmp_path: Path) -> None:
     out_dir = tmp_path / "out"
     proc = subprocess.run([str(EXE), "simulate", "fig4_braced", "--quiet", "--out", str(out_dir),
                            "--set", "duration_s=1e9"], capture_output=True, text=True, timeout=120)
-    _check_one_line_error(proc.returncode, proc.stdout, proc.stderr, ["duration_s"], out_dir)
+    check_one_line_error(proc.returncode, proc.stdout, proc.stderr, ["duration_s"], out_dir)
 
 
 # ------------------------------------------------------------------------------ Python API

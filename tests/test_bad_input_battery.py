@@ -13,7 +13,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from test_bad_input import _check_one_line_error, run_cli
+from helpers import check_one_line_error, run_cli
 
 from bracing.cli import main
 from bracing.errors import InvalidFrame, SingularBrace, UnreachableError
@@ -119,7 +119,7 @@ def _argv(case: str, tmp_path: Path, out_dir: Path) -> list[str]:
 def test_cli_refuses(case: str, tmp_path: Path, capfd: pytest.CaptureFixture[str]) -> None:
     out_dir = tmp_path / "out"
     rc, out, err = run_cli(_argv(case, tmp_path, out_dir), capfd)
-    print(_check_one_line_error(rc, out, err, CASES[case][2], out_dir))
+    print(check_one_line_error(rc, out, err, CASES[case][2], out_dir))
 
 
 def test_an_existing_output_folder_survives_a_refused_run(tmp_path: Path,

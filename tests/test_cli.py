@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from test_bad_input import _check_one_line_error, run_cli
+from helpers import check_one_line_error, run_cli
 
 import bracing
 import bracing.commands.simulate as simulate_command
@@ -187,7 +187,7 @@ def test_an_unreachable_circle_exits_2_and_writes_nothing(
     out = tmp_path / "out"
     rc, stdout, err = run_cli(["simulate", "fig4_braced", "--set", "target.radius_m=20",
                                "--out", str(out), "--quiet"], capfd)
-    _check_one_line_error(rc, stdout, err, ["target"], out)
+    check_one_line_error(rc, stdout, err, ["target"], out)
 
 
 # ----------------------------------------------------------------------------------- --out

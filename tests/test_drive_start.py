@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import power_balance
+from helpers import power_balance
 
 from bracing.engines import native_available
 from bracing.scenario import Motor, load_scenario, scenario_names

@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import (
+from helpers import (
     D_JOINT,
     DM,
     JM,

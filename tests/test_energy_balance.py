@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import power_balance as _balance
+from helpers import power_balance as _balance
 
 REL_TOL = 1e-4            # of the input energy (the brief's bound; measured ~1e-9)
 REL_TOL_OTHERS = 1e-5     # of the non-resistive energy flows (measured ~1e-7)

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import LINK_L
+from helpers import LINK_L
 
 from bracing import limits
 from bracing.errors import InvalidParameter

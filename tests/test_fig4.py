@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import D_JOINT, DM, JM, KM, KV, LINK_L, analytic_point, frame_terms, reference_model
+from helpers import D_JOINT, DM, JM, KM, KV, LINK_L, analytic_point, frame_terms, reference_model
 
 from bracing.scenario import load_scenario
 from bracing.simulation import Simulation

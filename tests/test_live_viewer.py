@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_replay import write_output_dir
+from helpers import write_output_dir
 
 psutil = pytest.importorskip("psutil")
 

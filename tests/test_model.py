@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 import yourdfpy
-from conftest import JM, LINK_L, LINK_M, URDF_PATH, analytic_point, reference_model
+from helpers import JM, LINK_L, LINK_M, URDF_PATH, analytic_point, reference_model
 
 from bracing.arms import planar_arm_urdf
 from bracing.dynamics import CoupledDynamics

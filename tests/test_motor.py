@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.linalg
-from conftest import D_JOINT, DM, IM, JM, K_RED, KM, KT, KV, L_H, R_OHM
+from helpers import D_JOINT, DM, IM, JM, K_RED, KM, KT, KV, L_H, R_OHM
 
 from bracing.errors import InvalidParameter
 from bracing.integrate import IntegratorStats, dopri5

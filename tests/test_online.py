@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import JM, LWA, reference_model
+from helpers import JM, LWA, reference_model
 
 from bracing.engines import native_available
 from bracing.optimize import BraceMap

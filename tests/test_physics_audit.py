@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import power_balance
+from helpers import power_balance
 from scipy.integrate import simpson
 
 from bracing.engines import native_available
@@ -255,7 +255,7 @@ def test_a_raised_painleve_ratio_stops_the_run_where_the_margin_crosses_it(engin
     With ``numerics.painleve_ratio = 0.6`` the run must stop as soon as A / (M_c P), recomputed
     here with Pinocchio from every recorded state, falls to 0.6 (10 s before the default
     1e-3 does): every sample is above 0.6 and the last within one output interval of it."""
-    from conftest import JM, reference_model
+    from helpers import JM, reference_model
 
     model = reference_model(payload_kg=1.0, armature=JM)
     data = model.createData()
@@ -292,7 +292,7 @@ def test_the_current_loop_follows_the_clipped_torque(engine: str, tmp_path: Path
     commanded torque is recovered exactly, v = K_v tau + K_m dq + K_i (tau / K_m - i) solved for
     tau: it never exceeds the limit and reaches it. And L di/dt = (R + K_i)(tau / K_m - i) (with
     K_v = R / K_m) makes i a first-order lag of tau / K_m from 0: |i| <= 4 / K_m."""
-    from conftest import KM, KV
+    from helpers import KM, KV
 
     res = _run("fig4_braced", [*CLIPPED_CURRENT_LOOP, _weak_arm(tmp_path)], engine)
     assert res.stop_reason is None
@@ -322,7 +322,7 @@ def test_rms_hand_error_is_the_root_mean_square_of_the_time_series(engine: str) 
     """Mutant: ``rms_hand_error_m`` computed as mean |e|. Recomputed here from the recorded
     angles by the arm's trigonometry and from the circle of Eq. 26-27 (centre (0.9, 0.5) m,
     radius 0.2 m, period 10 s, in y-z): sqrt(mean e^2) over the samples."""
-    from conftest import analytic_point
+    from helpers import analytic_point
 
     res = _run("fig4_braced", ["duration_s=5"], engine)
     hand = np.array([analytic_point(q, 4) for q in res.q])[:, 1:]
@@ -360,7 +360,7 @@ def test_a_breach_on_every_joint_is_reported_for_every_joint_the_last_included(
     joint reaches in a first run (position around q(0), speed, torque K_m i, voltage), so every
     joint breaches every limit; the events name exactly the joints whose samples pass them,
     found here from the samples."""
-    from conftest import KM
+    from helpers import KM
 
     base = ["duration_s=3", 'limits="report"']
     first = _run("fig4_braced", base, "native" if native_available() else "python")
@@ -421,7 +421,7 @@ def test_the_viscous_loss_is_d_plus_dm_times_the_recorded_rates(engine: str) -> 
     equal int (D + D_m) sum dq^2 dt with the paper's D = 2.9 and D_m = k^2 d_m = 0.9 N m s/rad
     (typed in conftest), by Simpson's rule over the recorded rates (its error falls as h^4:
     1.6e-5, 1.3e-6, 4.6e-8, 4e-9 relative at 10, 5, 2, 1 ms samples); D alone is 24 % less."""
-    from conftest import D_JOINT, DM
+    from helpers import D_JOINT, DM
 
     res = _run("fig4_braced", ["duration_s=10", "output_dt_s=0.001"], engine)
     rates = np.sum(res.dq**2, axis=1)
@@ -482,7 +482,7 @@ def test_the_ik_branch_is_the_side_of_each_chord_it_names(branch: str) -> None:
     base to the elbow in y-z) and joint 4 counter-clockwise of the chord from the elbow to the
     hand (Fig. 2); 'down' puts both on the other side. The elbow and the hand are where the
     scenario asks either way."""
-    from conftest import analytic_point
+    from helpers import analytic_point
 
     q0 = Simulation(load_scenario("fig4_braced", [f'ik_branch="{branch}"'])).q0
     base = np.zeros(2)

@@ -6,8 +6,6 @@ format of ``bracing simulate --out DIR``), so these tests do not depend on the s
 
 from __future__ import annotations
 
-import base64
-import gzip
 import json
 import os
 import re
@@ -22,7 +20,21 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import umsgpack
+from helpers import (
+    PANDA_LOCKED,
+    REPO,
+    clip_tracks,
+    decoded_commands,
+    f32,
+    fn_trajectory,
+    joint_trajectory,
+    mesh_arrays,
+    page_meshes,
+    planar_points,
+    quat_matrix,
+    reduced_panda,
+    write_output_dir,
+)
 
 from bracing import cli
 from bracing.errors import BracingError, InvalidFrame, InvalidParameter, OutputRefused
@@ -36,79 +48,6 @@ from bracing.replay import (
     show,
     write_html,
 )
-
-LINK_M = 0.5  # planar4r link length [m]
-REPO = Path(__file__).resolve().parent.parent
-
-
-def joint_trajectory(t: np.ndarray, phase: float = 0.0) -> np.ndarray:
-    """A smooth planar4r trajectory q(t) [rad], shape (N, 4)."""
-    q0 = np.array([0.4, -0.9, 1.1, 0.6])
-    return q0 + 0.2 * np.sin(2 * np.pi * np.outer(t, [0.5, 0.7, 0.3, 0.9]) + phase + np.arange(4))
-
-
-def planar_points(q: np.ndarray, links: int) -> np.ndarray:
-    """Analytic position [m] of the tip of link ``links`` (world x = 0 plane): (N, 3)."""
-    c = np.cumsum(q[:, :links], axis=1)
-    y, z = -LINK_M * np.sin(c).sum(axis=1), LINK_M * np.cos(c).sum(axis=1)
-    return np.stack([0 * y, y, z], axis=1)
-
-
-def fn_trajectory(t: np.ndarray) -> np.ndarray:
-    """A normal force [N] between 10 and 30 N."""
-    return 20.0 + 10.0 * np.sin(2 * np.pi * 0.5 * t)
-
-
-def write_output_dir(
-    out: Path,
-    duration_s: float = 3.0,
-    rate_hz: float = 100.0,
-    mode: str = "braced",
-    phase: float = 0.0,
-) -> dict[str, np.ndarray]:
-    """Write scenario.json and timeseries.csv of a synthetic planar4r run; return its columns."""
-    out.mkdir(parents=True, exist_ok=True)
-    t = np.arange(round(duration_s * rate_hz) + 1) / rate_hz
-    q = joint_trajectory(t, phase)
-    hand, elbow = planar_points(q, 4), planar_points(q, 2)
-    cols: dict[str, np.ndarray] = {"t": t}
-    for prefix in ("q", "dq", "i", "v"):
-        for i in range(4):
-            cols[f"{prefix}{i + 1}"] = q[:, i] if prefix == "q" else 0 * t
-    if mode == "braced":
-        cols["fn1"] = fn_trajectory(t)
-    cols.update(
-        hand_y=hand[:, 1],
-        hand_z=hand[:, 2],
-        hand_y_d=hand[:, 1],
-        hand_z_d=hand[:, 2],
-        elbow_y=elbow[:, 1],
-        elbow_z=elbow[:, 2],
-        extra=0 * t,
-    )
-    np.savetxt(
-        out / "timeseries.csv",
-        np.column_stack(list(cols.values())),
-        delimiter=",",
-        header=",".join(cols),
-        comments="",
-        fmt="%.17g",
-    )
-    scenario = {
-        "name": "synthetic",
-        "robot": "planar4r",
-        "hand_frame": "hand",
-        "payload_kg": 0.5,
-        "mode": mode,
-        "braces": [{"frame": "elbow", "normal": [0.0, 0.0, 2.0], "offset_m": 0.3, "mu": 0.5}],
-        "target": {
-            "center_m": [float(hand[:, 1].mean()), float(hand[:, 2].mean())],
-            "radius_m": 0.1,
-            "period_s": 3.0,
-        },
-    }
-    (out / "scenario.json").write_text(json.dumps(scenario))
-    return cols
 
 
 @pytest.fixture(scope="module")
@@ -125,58 +64,18 @@ def free_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
-def decoded_commands(page: str) -> list[dict]:
-    """The scene commands embedded in a static replay page, decoded."""
-    blobs = re.findall(r'^"([A-Za-z0-9+/=]+)",?$', page, flags=re.M)
-    return [umsgpack.unpackb(base64.b64decode(b)) for b in blobs]
 
 
-def page_meshes(page: str) -> list[bytes]:
-    """The meshes embedded in a static replay page (gzip, base64), inflated, in the order the
-    commands' ``bracing_mesh`` indices count."""
-    entries = re.findall(r'^\["b", "([A-Za-z0-9+/=]+)"\],?$', page, flags=re.M)
-    return [gzip.decompress(base64.b64decode(b)) for b in entries]
 
 
-_TYPED = {"Float32Array": "<f4", "Uint32Array": "<u4", "Uint16Array": "<u2", "Int8Array": "i1"}
 
 
-def mesh_arrays(geometry: dict, meshes: list[bytes]) -> dict[str, np.ndarray]:
-    """A stored BufferGeometry's arrays, read from its mesh by their byte ranges, as the page's
-    script does: {"position": (V, 3), "normal": (V, 3) in [-1, 1], "uv"?, "index": (3 T,)}."""
-    blob = meshes[geometry["bracing_mesh"]]
-    data = geometry["data"]
-    out = {}
-    for name, a in [*data["attributes"].items(), ("index", data["index"])]:
-        start, length = a["bracing_bytes"]
-        values = np.frombuffer(blob[start:start + length], dtype=_TYPED[a["type"]])
-        values = values / 127.0 if a.get("normalized") else values
-        out[name] = values.reshape(-1, a["itemSize"]) if a["itemSize"] > 1 else values
-    return out
 
 
-def quat_matrix(xyzw: np.ndarray) -> np.ndarray:
-    """The rotation matrix of a unit quaternion given as (x, y, z, w) (three.js order)."""
-    x, y, z, w = np.asarray(xyzw, dtype=float) / np.linalg.norm(xyzw)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
 
 
-def clip_tracks(commands: list[dict]) -> dict[str, dict[str, np.ndarray]]:
-    """Animation tracks per scene path: {path: {".position": (F, 3), ".quaternion": ...}}."""
-    (anim,) = [c for c in commands if c["type"] == "set_animation"]
-    out: dict[str, dict[str, np.ndarray]] = {}
-    for a in anim["animations"]:
-        for track in a["clip"]["tracks"]:
-            if isinstance(track["values"], umsgpack.Ext):
-                out.setdefault(a["path"], {})[track["name"]] = f32(track["values"])
-    return out
 
 
-def f32(ext: umsgpack.Ext) -> np.ndarray:
-    assert ext.type == 0x17
-    return np.frombuffer(ext.data, dtype="<f4")
 
 
 # ------------------------------------------------------------------------------ reading runs
@@ -543,22 +442,8 @@ def test_replay_of_an_arm_with_locked_joints_uses_the_reduced_model() -> None:
                                .translation, atol=1e-12)
 
 
-# ------------------------------------------------ locked joints, meshes once, notebook, flags
-PANDA_LOCKED = ("panda_joint3", "panda_finger_joint1", "panda_finger_joint2")
 
 
-def reduced_panda(locked: tuple[str, ...]):
-    """The Panda with ``locked`` joints held at 0 and its visuals, built here from the URDF."""
-    import pinocchio as pin
-
-    from bracing.robots import erd_share, resolve_robot
-
-    urdf = str(resolve_robot("panda").urdf_path)
-    full = pin.buildModelFromUrdf(urdf)
-    visual = pin.buildGeomFromUrdf(full, urdf, pin.GeometryType.VISUAL,
-                                   package_dirs=[str(erd_share())])
-    ids = [full.getJointId(j) for j in locked]
-    return pin.buildReducedModel(full, visual, ids, pin.neutral(full))
 
 
 def test_cli_replays_a_panda_run_with_locked_joints(tmp_path: Path) -> None:

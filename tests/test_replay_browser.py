@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_replay import fn_trajectory, planar_points, write_output_dir
+from helpers import fn_trajectory, planar_points, write_output_dir
 
 from bracing.replay import (
     ARROW_HEAD_M,
@@ -283,8 +283,8 @@ def test_panda_twin_meshes_render_where_forward_kinematics_puts_them(
     forearm and hand marker sit where forward kinematics of the reduced model (built here from
     the URDF) and the simulator's own hand record put them."""
     import pinocchio as pin
+    from helpers import PANDA_LOCKED, quat_matrix, reduced_panda
     from PIL import Image
-    from test_replay import PANDA_LOCKED, quat_matrix, reduced_panda
 
     from bracing.io import read_timeseries
 
@@ -421,7 +421,7 @@ def test_textured_mesh_shows_its_image_and_a_dropped_one_none(browser, tmp_path:
     """A COLLADA cube textured by a PNG in its folder is drawn with that image (loaded, 4 x 4
     pixels, from the page itself); a cube whose texture lies outside its folder is drawn
     without one."""
-    from test_replay_safety import arm_with_meshes, collada, png
+    from helpers import arm_with_meshes, collada, png
 
     meshes = tmp_path / "robot" / "meshes"
     meshes.mkdir(parents=True)

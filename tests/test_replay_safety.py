@@ -22,98 +22,33 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_replay import decoded_commands, mesh_arrays, page_meshes
+from helpers import (
+    CUBE_M,
+    arm_with_meshes,
+    collada,
+    cube,
+    decoded_commands,
+    mesh_arrays,
+    page_meshes,
+    png,
+)
 
 REPO = Path(__file__).resolve().parent.parent
 EXE = Path(sys.executable).parent / "bracing"
 #: what the hostile files hold; none of it may reach a page
 SECRET = "bracing-test-secret-5f0c2a91e7"
 COMMENT = "bracing-test-dae-comment-83b1d4"
-CUBE_M = 0.1  # edge of the test cube [m]
 MESH_NODE = "/meshcat/fig4_braced_braced/arm/visuals/link3_0"  # the added visual
 
 
-# ----------------------------------------------------------------------------- the files
-def cube() -> tuple[np.ndarray, np.ndarray]:
-    """A cube of edge CUBE_M [m] with a corner at the origin: 8 vertices, 12 triangles."""
-    v = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float) * CUBE_M
-    quads = [(0, 1, 3, 2), (4, 6, 7, 5), (0, 4, 5, 1), (2, 3, 7, 6), (0, 2, 6, 4), (1, 5, 7, 3)]
-    return v, np.array([t for a, b, c, d in quads for t in ((a, b, c), (a, c, d))])
 
 
-XYZ = "".join(f'<param name="{c}" type="float"/>' for c in "XYZ")
-ST = "".join(f'<param name="{c}" type="float"/>' for c in "ST")
 
 
-def collada(images: list[str] = (), comment: str = "", translate=(0.0, 0.0, 0.0),
-            doctype: str = "") -> str:
-    """A COLLADA 1.4.1 cube with texture coordinates; its one material's diffuse is a texture
-    of the first of ``images`` (each an ``<init_from>`` text), else a colour."""
-    v, t = cube()
-    uv = np.tile([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]], (len(t), 1))
-    p = " ".join(f"{t[i, k]} {3 * i + k}" for i in range(len(t)) for k in range(3))
-    library = "".join(f'<image id="img{i}"><init_from>{path}</init_from></image>'
-                      for i, path in enumerate(images))
-    diffuse = ('<texture texture="sampler" texcoord="UV"/>' if images
-               else '<color sid="diffuse">0.8 0.2 0.1 1</color>')
-    return f"""<?xml version="1.0" encoding="utf-8"?>{doctype}
-<COLLADA xmlns="http://www.collada.org/2005/11/COLLADASchema" version="1.4.1">
-<!-- {comment} -->
-<asset><unit name="meter" meter="1"/><up_axis>Z_UP</up_axis></asset>
-<library_images>{library}</library_images>
-<library_effects><effect id="fx"><profile_COMMON>
-<newparam sid="surface"><surface type="2D"><init_from>img0</init_from></surface></newparam>
-<newparam sid="sampler"><sampler2D><source>surface</source></sampler2D></newparam>
-<technique sid="common"><phong><diffuse>{diffuse}</diffuse></phong></technique>
-</profile_COMMON></effect></library_effects>
-<library_materials><material id="mat"><instance_effect url="#fx"/></material></library_materials>
-<library_geometries><geometry id="g"><mesh>
-<source id="pos">
-<float_array id="pos-a" count="{v.size}">{" ".join(map(str, v.ravel()))}</float_array>
-<technique_common><accessor source="#pos-a" count="{len(v)}" stride="3">{XYZ}</accessor>
-</technique_common></source>
-<source id="uv">
-<float_array id="uv-a" count="{uv.size}">{" ".join(map(str, uv.ravel()))}</float_array>
-<technique_common><accessor source="#uv-a" count="{len(uv)}" stride="2">{ST}</accessor>
-</technique_common></source>
-<vertices id="vtx"><input semantic="POSITION" source="#pos"/></vertices>
-<triangles material="m0" count="{len(t)}"><input semantic="VERTEX" source="#vtx" offset="0"/>
-<input semantic="TEXCOORD" source="#uv" offset="1" set="0"/><p>{p}</p></triangles>
-</mesh></geometry></library_geometries>
-<library_visual_scenes><visual_scene id="scene"><node id="n">
-<translate>{" ".join(map(str, translate))}</translate>
-<instance_geometry url="#g"><bind_material><technique_common>
-<instance_material symbol="m0" target="#mat"/></technique_common></bind_material>
-</instance_geometry></node></visual_scene></library_visual_scenes>
-<scene><instance_visual_scene url="#scene"/></scene>
-</COLLADA>
-"""
 
 
-def png(color=(255, 0, 0), fmt: str = "PNG") -> bytes:
-    from PIL import Image
-
-    out = io.BytesIO()
-    Image.new("RGB", (4, 4), color).save(out, fmt)
-    return out.getvalue()
 
 
-def arm_with_meshes(folder: Path, meshes: dict[str, str]) -> Path:
-    """The paper's arm (robots/planar4r.urdf) with one more visual per link: ``meshes`` maps a
-    link name to a mesh filename (relative to ``folder``, where the URDF is written)."""
-    text = (REPO / "robots" / "planar4r.urdf").read_text()
-    for link, filename in meshes.items():
-        visual = (f'\n    <visual><origin xyz="0 0.05 0.1"/><geometry><mesh filename="{filename}"/>'
-                  '</geometry></visual>')
-        tag, empty = f'<link name="{link}">', f'<link name="{link}"/>'
-        if empty in text:  # a link with nothing in it yet
-            text = text.replace(empty, f"{tag}{visual}\n  </link>")
-        else:
-            assert text.count(tag) == 1
-            text = text.replace(tag, tag + visual)
-    urdf = folder / "arm.urdf"
-    urdf.write_text(text)
-    return urdf
 
 
 def replay_argv(urdf: Path, page: Path) -> list[str]:

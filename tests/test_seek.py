@@ -365,7 +365,7 @@ def test_the_cli_refuses_a_bad_seek_field(capfd: pytest.CaptureFixture[str]) -> 
 def test_the_replay_shows_the_moving_target(tmp_path: Any) -> None:
     """The replay of a seek run's folder draws its target b(t): a track whose positions are
     the timeseries' brace1_target columns at the frame times (a fixed brace draws none)."""
-    from test_replay import clip_tracks, decoded_commands
+    from helpers import clip_tracks, decoded_commands
 
     from bracing.io import write_run
     from bracing.replay import ReplayRun, root_names, scene_html

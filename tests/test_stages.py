@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-from conftest import JM, reference_model
+from helpers import JM, reference_model
 
 from bracing.model import parse_robot
 from bracing.scenario import load_scenario
