@@ -37,11 +37,11 @@ import math
 import statistics
 import tempfile
 import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from timing import time_runs
 
 from bracing.arms import planar_arm_urdf
 from bracing.engines import native, native_available
@@ -54,14 +54,6 @@ SCENARIOS = ("fig4_braced", "fig4_free", "ur5_table_braced")
 TARGET_MS = {"fig4_braced": 15.0, "fig4_free": 15.0, "ur5_table_braced": 40.0}
 REPO = Path(__file__).resolve().parent.parent
 
-
-def _time(run: Callable[[], Any], repeat: int) -> tuple[list[float], Any]:
-    walls, last = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        last = run()
-        walls.append(time.perf_counter() - t0)
-    return walls, last
 
 
 def _row(label: str, walls: list[float], steps: int, evals: int, ref: float | None) -> str:
@@ -81,17 +73,18 @@ def bench_scenarios(names: list[str], repeat: int, python: bool) -> None:
               f"{'braced' if pb.braced else 'free'}); target {TARGET_MS.get(name, 0):g} ms")
         print("  engine      min [ms]  med [ms]   steps    evals  ev/st  µs/eval  vs native")
         sim.run(engine="native")                                   # warm-up (model load)
-        walls, r = _time(functools.partial(sim.run, engine="native"), repeat)
+        walls, r = time_runs(functools.partial(sim.run, engine="native"), repeat)
         ref = statistics.median(walls)
         print(_row("native", walls, r.stats.steps, r.stats.evaluations, None))
         e_native = float(r.energy_in[-1].sum())
-        fd_walls, fd = _time(functools.partial(native.run, pb, jacobian="fd"), repeat)
+        fd_walls, fd = time_runs(functools.partial(native.run, pb, jacobian="fd"), repeat)
         print(_row("native fd", fd_walls, fd.steps, fd.evaluations, ref))
         print(f"             (engine only: exact {r.wall_time_s * 1e3:.1f} ms, fd "
               f"{fd.wall_time_s * 1e3:.1f} ms; E(T) {e_native:.9g} J, fd relative "
               f"{float(fd.energy_in[-1].sum()) / e_native - 1:+.1e})")
         if python:
-            walls, r = _time(functools.partial(sim.run, engine="python"), max(1, min(repeat, 2)))
+            walls, r = time_runs(functools.partial(sim.run, engine="python"),
+                                 max(1, min(repeat, 2)))
             print(_row("python", walls, r.stats.steps, r.stats.evaluations, ref))
 
 
@@ -171,7 +164,7 @@ def bench_mujoco(repeat: int) -> None:
     sim = Simulation(load_scenario("fig4_free"))
     pb = sim.problem()
     sim.run(engine="native")
-    walls, r = _time(lambda: sim.run(engine="native"), repeat)
+    walls, r = time_runs(lambda: sim.run(engine="native"), repeat)
     ref = statistics.median(walls)
     e = hand_error(r)
     e_native = float(r.energy_in[-1].sum())

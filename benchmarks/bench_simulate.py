@@ -28,10 +28,10 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import time
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from timing import time_runs
 
 from bracing.engines import native_available
 from bracing.scenario import load_scenario
@@ -61,14 +61,6 @@ for name in sys.argv[2].split(","):
 print(json.dumps(out))
 """
 
-
-def _time(run: Callable[[], Any], repeat: int) -> tuple[list[float], Any]:
-    walls, last = [], None
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        last = run()
-        walls.append(time.perf_counter() - t0)
-    return walls, last
 
 
 def _row(label: str, walls: list[float], engine_s: float | None, steps: int, evals: int,
@@ -114,14 +106,14 @@ def bench(name: str, repeat: int, before: dict[str, Any] | str) -> None:
     ref = None
     if native_available():
         sim.run(engine="native")                                  # warm-up (model load)
-        walls, r = _time(lambda: sim.run(engine="native"), repeat)
+        walls, r = time_runs(lambda: sim.run(engine="native"), repeat)
         ref = statistics.median(walls)
         print(_row("native", walls, r.wall_time_s, r.stats.steps, r.stats.evaluations,
                    r.stats.jacobians, None))
         e_native = float(r.energy_in[-1].sum())
     else:
         print("  native   (not built: no C++ compiler at install)")
-    walls, r = _time(lambda: sim.run(engine="python"), max(1, min(repeat, 3)))
+    walls, r = time_runs(lambda: sim.run(engine="python"), max(1, min(repeat, 3)))
     print(_row("python", walls, r.wall_time_s, r.stats.steps, r.stats.evaluations, "-", ref))
     if isinstance(before, str):
         print(f"  before   ({before})")
@@ -135,10 +127,10 @@ def bench(name: str, repeat: int, before: dict[str, Any] | str) -> None:
 
 def bench_cli(repeat: int) -> None:
     exe = [str(Path(sys.executable).with_name("bracing")), "simulate", "fig4_braced", "--json"]
-    walls, _ = _time(lambda: subprocess.run(exe, check=True, capture_output=True), repeat)
+    walls, _ = time_runs(lambda: subprocess.run(exe, check=True, capture_output=True), repeat)
     print(f"\n`bracing simulate fig4_braced --json` (subprocess, start-up included): min "
           f"{min(walls):.2f} s, median {statistics.median(walls):.2f} s (target 1 s)")
-    walls, _ = _time(lambda: subprocess.run([sys.executable, "-c", "import bracing.simulation"],
+    walls, _ = time_runs(lambda: subprocess.run([sys.executable, "-c", "import bracing.simulation"],
                                             check=True, capture_output=True), repeat)
     print(f"  of which the Python start-up and imports (`import bracing.simulation`): median "
           f"{statistics.median(walls):.2f} s")
