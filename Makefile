@@ -27,7 +27,7 @@ reproduce: $(STAMP)
 	$(BIN)/bracing reproduce --out results
 
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n auto
 
 lint: $(STAMP)
 	$(BIN)/ruff check bracing tests benchmarks tools
