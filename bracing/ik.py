@@ -191,6 +191,7 @@ def _reach_check(robot: RobotModel, targets: Sequence[IKTarget]) -> None:
     model = robot.model
     prev_fid: int | None = None
     prev_pos: np.ndarray | None = None
+    prev_name = "the first joint"
     for t in sorted(targets, key=lambda t: len(_chain_joints(model, t.fid))):
         reach = chain_reach(robot, prev_fid, t.fid)
         if prev_pos is None:
@@ -200,9 +201,9 @@ def _reach_check(robot: RobotModel, targets: Sequence[IKTarget]) -> None:
         dist = float(np.linalg.norm(t.position - prev_pos))
         if dist > reach + 1e-9:
             raise UnreachableError(
-                f"{t.name}: {t.where} is out of reach: {dist:.3f} m from "
-                f"the previous point, the links between reach {reach:.3f} m")
-        prev_fid, prev_pos = t.fid, t.position
+                f"{t.name}: {t.where} is out of reach: {dist:.3f} m from {prev_name} (the "
+                f"point before it on the chain), the links between reach {reach:.3f} m")
+        prev_fid, prev_pos, prev_name = t.fid, t.position, t.name
 
 
 def _angle(d: np.ndarray) -> float:

@@ -190,6 +190,10 @@ def test_brace_map_flags_of_the_other_kind_are_refused(
         (["--brace-x", "0.2:0.4"], "--brace-x: applies to a spatial arm's map"),
         (["--scenario", "ur5_table_braced", "--brace-x", "0.7:0.5"],
          "--brace-x: LO must be below HI"),
+        # 5 joints: hand (3) and surface (1) leave the brace one direction, the map varies two
+        (["--scenario", "ur5_table_braced", "--set", 'locked_joints=["wrist_3_joint"]'],
+         "has 5 joints: with the hand at hand.initial_m and 1 brace point(s) on their "
+         "surfaces its brace point can move in 1 direction(s), but the map varies 2"),
     ]:
         rc = main(["brace-map", *args, "--out", out, "--workers", "1", "--no-progress"])
         lines = capfd.readouterr().err.strip().splitlines()

@@ -28,6 +28,7 @@ import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from bracing import paper
@@ -222,6 +223,26 @@ def _planar_plan(centers_y_m: Sequence[float] | None, center_z_m: float | None,
                                                       for m in ms))
 
 
+def _check_brace_freedom(sc: Any, varied: int) -> None:
+    """Refuse, in one line, a spatial map whose arm cannot move its brace point in ``varied``
+    in-plane directions at all: with the hand at ``hand.initial_m`` (3 coordinates: the
+    initial pose places it whole) and each brace point on its surface (1 each) the initial
+    pose leaves n - 3 - p directions of the joints, and the brace targets a map varies are
+    ``varied`` more constraints (a 5-joint arm braced at one point keeps one: its brace can
+    slide along a curve, which a scan over the plane never meets)."""
+    from bracing.stages.robot import parsed_robot
+
+    n = parsed_robot(sc).model.nv
+    task, p = 3, len(sc.braces)
+    free = n - task - p
+    if free < varied:
+        raise InvalidParameter(
+            f"brace-map: robot {Path(sc.robot).name} has {n} joints: with the hand at "
+            f"hand.initial_m and {p} brace point(s) on their surfaces its brace point can move "
+            f"in {max(free, 0)} direction(s), but the map varies {varied} (it needs at least "
+            f"{task + p + varied} joints)")
+
+
 def _spatial_plan(scenario: str, overrides: Sequence[str],
                   centers_y_m: Sequence[float] | None, center_z_m: float | None,
                   payloads_kg: Sequence[float] | None,
@@ -263,6 +284,7 @@ def _spatial_plan(scenario: str, overrides: Sequence[str],
                                 round(c + DEFAULT_HALF_RANGE_M, 9)))
         variables.append(Variable((f"braces.0.target_m.{i}", f"braces.0.initial_m.{i}"),
                                   float(lo), float(hi)))
+    _check_brace_freedom(sc, len(axes))
     ms = _numbers(DEFAULT_POINT_PAYLOADS_KG if payloads_kg is None else payloads_kg,
                   "--payloads", minimum=0.0)
     centre = tuple(float(c) for c in sc.target.center_m)
