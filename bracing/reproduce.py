@@ -3,9 +3,15 @@ sets each number the paper quotes beside ours."""
 
 from __future__ import annotations
 
+import contextlib
+import importlib
 import json
+import multiprocessing as mp
+import signal
 import sys
 import time
+from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -97,7 +103,10 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
     t_all = time.perf_counter()
     timings: dict[str, float] = {}
     store = out.resolve().parent / f".{out.name}.sweep-{'quick' if settings.quick else 'full'}.csv"
-    with outputs.write_folder(out, outputs.REPRODUCTION, flag) as tmp:
+    with outputs.write_folder(out, outputs.REPRODUCTION, flag) as tmp, \
+            _side_process(settings.workers) as side:
+        if side is not None:   # its start-up (an interpreter, matplotlib) beside the runs
+            side.submit(importlib.import_module, "bracing.plots")
         _stage("energy, Fig. 3-6: braced and free 30 s runs")
         t0 = time.perf_counter()
         en: EnergyExperiment = run_energy(workers=settings.workers, progress=progress,
@@ -129,9 +138,16 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
 
         _stage("figures, replay, report")
         t0 = time.perf_counter()
-        figs = plots.all_figures(tmp, en, tr, rows, table, setup=poses)
+        # the tracking and sweep figures (Fig. 7-13, 16-22, the optimum summary: two thirds of
+        # the drawing) in the side process while this one draws the others and the replay
+        later = (side.submit(plots.all_figures, tmp, None, tr, rows, table, setup=False)
+                 if side is not None else None)
+        figs = (plots.all_figures(tmp, en, setup=poses) if later is not None else
+                plots.all_figures(tmp, en, tr, rows, table, setup=poses))
         figs.update({k: str(tmp / v) for k, v in all_beyond_figures(tmp, by).items()})
         replay_name = _write_replay(tmp, tr)
+        if later is not None:
+            figs.update(later.result())
         timings["figures_s"] = time.perf_counter() - t0
         timings["total_s"] = time.perf_counter() - t_all
         results: dict[str, Any] = {
@@ -160,6 +176,23 @@ def reproduce(out_dir: str | Path, settings: ReproduceSettings, progress: bool =
     provenance_path(store).unlink(missing_ok=True)
     _stage(f"done in {timings['total_s']:.1f} s: {out / 'report.md'}")
     return results
+
+
+@contextlib.contextmanager
+def _side_process(workers: int | None) -> Iterator[ProcessPoolExecutor | None]:
+    """One worker process (forkserver: it starts clean, without this process's threads) for
+    drawing beside this process, or None where ``workers`` asks for one process only."""
+    from bracing.experiments.common import default_workers
+
+    if (default_workers() if workers is None else workers) <= 1:
+        yield None
+        return
+    # Ctrl-C reaches the whole process group: this process stops, the side one finishes its
+    # figure (the folder is then removed whole) and ends without a traceback of its own
+    with ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("forkserver"),
+                             initializer=signal.signal,
+                             initargs=(signal.SIGINT, signal.SIG_IGN)) as pool:
+        yield pool
 
 
 def _write_replay(folder: Path, tr: TrackingExperiment) -> str:
