@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import base64
 import gzip
+import hashlib
 import io
 import json
+import os
 import re
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -365,3 +368,23 @@ def arm_with_meshes(folder: Path, meshes: dict[str, str]) -> Path:
     urdf = folder / "arm.urdf"
     urdf.write_text(text)
     return urdf
+
+
+# ----------------------------------------------------------------------------- outputs
+def snapshot(folder: Path) -> dict[str, tuple[str, str]]:
+    """Every entry under ``folder`` (not following symlinks): its type and content hash."""
+    out: dict[str, tuple[str, str]] = {}
+    for dirpath, dirnames, filenames in os.walk(folder):
+        for name in dirnames + filenames:
+            p = Path(dirpath) / name
+            st = p.lstat()
+            rel = str(p.relative_to(folder))
+            if stat.S_ISLNK(st.st_mode):
+                out[rel] = ("link", os.readlink(p))
+            elif stat.S_ISREG(st.st_mode):
+                out[rel] = ("file", hashlib.sha256(p.read_bytes()).hexdigest())
+            elif stat.S_ISDIR(st.st_mode):
+                out[rel] = ("dir", "")
+            else:
+                out[rel] = (stat.filemode(st.st_mode)[0], str(st.st_rdev))
+    return out

@@ -26,6 +26,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from helpers import snapshot
 
 EXE = Path(sys.executable).parent / "bracing"
 SHORT = ["--set", "duration_s=0.5"]
@@ -55,25 +56,6 @@ def one_error_line(proc: subprocess.CompletedProcess[str], *words: str) -> str:
     for w in words:
         assert w in lines[0], (w, lines[0])
     return lines[0]
-
-
-def snapshot(folder: Path) -> dict[str, tuple[str, str]]:
-    """Every entry under ``folder`` (not following symlinks): its type and content hash."""
-    out: dict[str, tuple[str, str]] = {}
-    for dirpath, dirnames, filenames in os.walk(folder):
-        for name in dirnames + filenames:
-            p = Path(dirpath) / name
-            st = p.lstat()
-            rel = str(p.relative_to(folder))
-            if stat.S_ISLNK(st.st_mode):
-                out[rel] = ("link", os.readlink(p))
-            elif stat.S_ISREG(st.st_mode):
-                out[rel] = ("file", hashlib.sha256(p.read_bytes()).hexdigest())
-            elif stat.S_ISDIR(st.st_mode):
-                out[rel] = ("dir", "")
-            else:
-                out[rel] = (stat.filemode(st.st_mode)[0], str(st.st_rdev))
-    return out
 
 
 def hidden(folder: Path) -> list[str]:

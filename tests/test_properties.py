@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import atexit
 import contextlib
-import hashlib
 import json
 import math
 import os
@@ -45,6 +44,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers import snapshot
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
@@ -506,25 +506,6 @@ def _replaceable(command: str, kind: str, link_to: str | None) -> bool:
     return target in mine | {"empty_file", "own_with_note"}
 
 
-def _entries(root: Path) -> dict[str, tuple[str, str]]:
-    """Every entry under ``root`` (not following links): its type and content."""
-    out: dict[str, tuple[str, str]] = {}
-    for dirpath, dirnames, filenames in os.walk(root):
-        for name in dirnames + filenames:
-            p = Path(dirpath) / name
-            st = p.lstat()
-            rel = str(p.relative_to(root))
-            if stat.S_ISLNK(st.st_mode):
-                out[rel] = ("link", os.readlink(p))
-            elif stat.S_ISREG(st.st_mode):
-                out[rel] = ("file", hashlib.sha256(p.read_bytes()).hexdigest())
-            elif stat.S_ISDIR(st.st_mode):
-                out[rel] = ("dir", "")
-            else:
-                out[rel] = (stat.filemode(st.st_mode)[0], str(st.st_rdev))
-    return out
-
-
 @st.composite
 def output_paths(draw: st.DrawFn) -> tuple[str, str, str | None]:
     """(command, kind of the path, what a symlink points to)."""
@@ -561,10 +542,10 @@ def test_any_output_path_is_written_only_when_it_is_bracings(case: tuple[str, st
                 _make(kind, out, command)
             real = out
         source = _template("simulate") if command == "replay" else None
-        before = _entries(root)
+        before = snapshot(root)
         null_before = os.stat("/dev/null")
         rc, _, err = run_in_process(_out_argv(command, out, source), 120.0)
-        after = _entries(root)
+        after = snapshot(root)
         what = f"{command} --out {kind} {link_to or ''}: exit {rc}, {err!r}"
         assert "Traceback" not in err, what
         null_after = os.stat("/dev/null")
