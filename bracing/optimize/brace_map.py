@@ -47,7 +47,7 @@ from bracing.optimize.evaluate import DEFAULT_ENGINE
 from bracing.optimize.objective import ENERGY_KEY, TRACKING_KEY, Objective
 from bracing.optimize.search import OptimizeResult, SearchSettings, minimize
 from bracing.optimize.variables import Variable, check_variables
-from bracing.scenario import load_scenario, require_circle
+from bracing.scenario import Scenario, load_scenario, require_circle
 from bracing.sweep.executors import Executor, thread_safe
 
 __all__ = ["COLUMNS", "DEFAULT_CENTERS_Y_M", "DEFAULT_CENTER_Z_M", "DEFAULT_HALF_RANGE_M",
@@ -223,7 +223,7 @@ def _planar_plan(centers_y_m: Sequence[float] | None, center_z_m: float | None,
                                                       for m in ms))
 
 
-def _check_brace_freedom(sc: Any, varied: int) -> None:
+def _check_brace_freedom(sc: Scenario, varied: int) -> None:
     """Refuse, in one line, a spatial map whose arm cannot move its brace point in ``varied``
     in-plane directions at all: with the hand at ``hand.initial_m`` (3 coordinates: the
     initial pose places it whole) and each brace point on its surface (1 each) the initial
